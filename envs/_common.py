@@ -1,0 +1,139 @@
+"""What the single and the batched env share: constructor kwargs, spaces, action checks, rendering."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+
+from envs.core import ParticleWorld, WorldConfig
+from envs.raster import draw_frame
+
+# Actions a hair outside [-1, 1] are float32 rounding (e.g. of a rescaled tanh output), not a bug
+# upstream: they are clipped. Anything further out is an error.
+ACTION_TOLERANCE = 1e-5
+RENDER_FPS = 25  # 1 / dt at the default dt = 0.02 s: a GIF plays in real time
+
+
+def agent_names(n_agents: int) -> list[str]:
+    """``agent_0 … agent_{N-1}``."""
+    return [f"agent_{i}" for i in range(n_agents)]
+
+
+def _config_property(name: str) -> property:
+    def getter(self: ParticleEnvBase) -> Any:
+        return getattr(self.world.config, name)
+
+    return property(getter, doc=f"The ``{name}`` the env was built with (read-only).")
+
+
+class ParticleEnvBase:
+    """Mixin of both envs: the world, the spaces, the kwargs as read-only attributes, ``obs_layout``.
+
+    ``max_cycles`` is writable (``pettingzoo.test.parallel_api_test`` sets it); the new limit holds
+    from the next step on. ``goals`` is the static goal layout (N, 2), drawn or given, or ``None``.
+    """
+
+    world: ParticleWorld
+
+    n_agents = _config_property("n_agents")
+    static_goals = _config_property("static_goals")
+    goal_radius = _config_property("goal_radius")
+    dt = _config_property("dt")
+    damping = _config_property("damping")
+    mass = _config_property("mass")
+    max_speed = _config_property("max_speed")
+    agent_diameter = _config_property("agent_diameter")
+    collision_cost = _config_property("collision_cost")
+    arena_size = _config_property("arena_size")
+    force_scaling = _config_property("force_scaling")
+    observe_visited = _config_property("observe_visited")
+
+    def _init_world(self, task: str, num_worlds: int, kwargs: dict[str, Any]) -> None:
+        self.world = ParticleWorld(WorldConfig(**kwargs), task, num_worlds)
+        self.possible_agents: list[str] = agent_names(self.world.config.n_agents)
+        self._agent_index = {a: i for i, a in enumerate(self.possible_agents)}
+        # One space object per agent, returned as is on every call (PettingZoo seeds them per agent).
+        dim = self.world.obs_dim
+        self._observation_spaces = {
+            a: spaces.Box(-np.inf, np.inf, shape=(dim,), dtype=np.float32) for a in self.possible_agents
+        }
+        self._action_spaces = {a: spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32) for a in self.possible_agents}
+        self._actions = np.zeros((num_worlds, self.world.config.n_agents, 2))
+
+    @property
+    def max_cycles(self) -> int:
+        """Steps after which an episode is truncated."""
+        return self.world.config.max_cycles
+
+    @max_cycles.setter
+    def max_cycles(self, value: int) -> None:
+        self.world.config = self.world.config.replace(max_cycles=value)
+
+    @property
+    def goals(self) -> np.ndarray | None:
+        """The static goal layout (N, 2) once drawn or given; ``None`` with random goals."""
+        return self.world.static_goals
+
+    @property
+    def obs_layout(self) -> dict[str, slice]:
+        """Slices of the observation: ``x`` = [p_i, v_i], ``y_e`` = goals (+ flags), ``y_-i`` = other agents."""
+        return dict(self.world.layout)
+
+    def observation_space(self, agent: str) -> spaces.Box:
+        """Box(-inf, inf, (obs_dim,), float32); the same object on every call."""
+        return self._observation_spaces[self._check_agent(agent)]
+
+    def action_space(self, agent: str) -> spaces.Box:
+        """Box(-1, 1, (2,), float32), a planar force; the same object on every call."""
+        return self._action_spaces[self._check_agent(agent)]
+
+    def _check_agent(self, agent: str) -> str:
+        if agent not in self._agent_index:
+            raise ValueError(f"unknown agent {agent!r}; expected one of {self.possible_agents}")
+        return agent
+
+    def _stack_actions(self, actions: Mapping[str, Any], shape: tuple[int, ...]) -> np.ndarray:
+        """Check a dict agent -> action of ``shape`` and return the forces (B, N, 2), clipped to [-1, 1].
+
+        Raises ``ValueError`` for a non-dict, a missing or unknown agent, a wrong shape, NaN/inf
+        or a value outside [-1, 1] beyond :data:`ACTION_TOLERANCE`, naming the agent.
+        """
+        if not isinstance(actions, Mapping):
+            raise ValueError(f"actions must be a dict agent -> action, got {type(actions).__name__}")
+        if len(actions) != len(self._agent_index) or any(k not in self._agent_index for k in actions):
+            unknown = [k for k in actions if k not in self._agent_index]
+            missing = [a for a in self.possible_agents if a not in actions]
+            what = f"unknown agent(s) {unknown}" if unknown else f"missing action for {missing}"
+            raise ValueError(f"{what}; expected exactly the keys {self.possible_agents}")
+        out = self._actions
+        for i, agent in enumerate(self.possible_agents):
+            try:
+                arr = np.asarray(actions[agent], dtype=np.float64)
+            except (TypeError, ValueError) as exc:
+                raise ValueError(f"action of {agent} must be numeric, got {actions[agent]!r}") from exc
+            if arr.shape != shape:
+                raise ValueError(f"action of {agent} must have shape {shape}, got {arr.shape}")
+            out[:, i, :] = arr.reshape(-1, 2)
+        if not np.isfinite(out).all():
+            bad = [a for i, a in enumerate(self.possible_agents) if not np.isfinite(out[:, i]).all()]
+            raise ValueError(f"action of {bad[0]} contains NaN or inf: {np.asarray(actions[bad[0]]).tolist()}")
+        worst = np.abs(out).max()
+        if worst > 1.0:
+            if worst > 1.0 + ACTION_TOLERANCE:
+                i = int(np.abs(out).max(axis=(0, 2)).argmax())
+                agent = self.possible_agents[i]
+                raise ValueError(
+                    f"action of {agent} is outside the action space [-1, 1]: max |a| = {np.abs(out[:, i]).max():.6g}"
+                )
+            np.clip(out, -1.0, 1.0, out=out)
+        return out
+
+    def _frame(self, index: int) -> np.ndarray:
+        w = self.world
+        return draw_frame(
+            w.pos[index], w.goals[index], w.visited[index], arena_size=w.config.arena_size,
+            agent_diameter=w.config.agent_diameter, goal_radius=w.config.goal_radius,
+        )  # fmt: skip

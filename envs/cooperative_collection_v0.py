@@ -1,0 +1,93 @@
+"""
+# Cooperative collection
+
+The paper's benchmark (Gabler & Wollherr 2024, Appendix 1, Eq. 30; SPEC §4).
+
+| Import               | `from envs import cooperative_collection_v0`          |
+|----------------------|-------------------------------------------------------|
+| Actions              | Continuous                                            |
+| Parallel API         | Yes                                                   |
+| Manual Control       | No                                                    |
+| Agents               | `agents= [agent_0, agent_1, agent_2]`                 |
+| Agent Count          | `n_agents` (default 3)                                |
+| Action Shape         | (2,)                                                  |
+| Action Values        | Box(-1.0, 1.0, (2,), float32): planar force           |
+| Observation Shape    | (4 + 2N + 2(N-1),) = (14,) for N = 3; + N flags       |
+| Observation Values   | (-inf, inf), float32                                  |
+
+N point masses (mass 1 kg, diameter 0.05 m) move in the plane under a force each (Eq. 29:
+`p' = p + dt·v`, `v' = 0.9·v + a/m`, speed clipped to 1 m/s, dt = 0.02 s). N goals lie in the arena
+[-1, 1]^2. Goal k becomes *visited* as soon as some agent is within ζ = 0.02 m of it (inclusive) and
+stays visited until the episode ends. Every step each agent receives
+
+    r_i = -(number of goals not yet visited) - collision_cost · (agents it collided with this step)
+
+The episode terminates (success) when every goal is visited and is truncated after `max_cycles`
+steps. With `static_goals=True` the goal layout is the same at every reset: drawn once, at the
+first seeded reset, from the seed (or given as `goals=`, an (N, 2) array). Agents always start
+anew, uniformly in the arena, at rest. See `envs/core.py` for the exact order of one step.
+
+Agent observation (`env.obs_layout` gives the slices):
+`[p_i, v_i | g_k - p_i for every goal k (| visited flags) | p_j - p_i for every j != i]`.
+
+Infos per agent: `success` (all goals visited), `n_visited`, `collisions` (this agent, this step).
+
+### Arguments
+
+``` python
+cooperative_collection_v0.parallel_env(n_agents=3, max_cycles=200, static_goals=False, goals=None,
+    goal_radius=0.02, dt=0.02, damping=0.9, mass=1.0, max_speed=1.0, agent_diameter=0.05,
+    collision_cost=1.0, arena_size=1.0, force_scaling="paper", observe_visited=False, render_mode=None)
+```
+
+`force_scaling="dt"` uses `v' = damping·v + dt·a/m` instead of Eq. 29 as printed. Actions outside
+[-1, 1] (beyond float32 rounding), NaN or of the wrong shape raise `ValueError`; they are never
+silently clipped.
+"""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar
+
+from pettingzoo import AECEnv
+from pettingzoo.utils import wrappers
+from pettingzoo.utils.conversions import parallel_to_aec_wrapper
+
+from envs._common import RENDER_FPS
+from envs.particle_env import ParticleParallelEnv
+from envs.vec_env import VecParticleEnv
+
+ENV_ID = "CooperativeCollection-v0"
+NAME = "cooperative_collection_v0"
+
+
+class CooperativeCollectionEnv(ParticleParallelEnv):
+    """Cooperative collection (Eq. 30) as a PettingZoo ``ParallelEnv``; see the module docstring."""
+
+    task: ClassVar[str] = "collection"
+    metadata: ClassVar[dict[str, Any]] = {
+        "name": NAME,
+        "render_modes": ["rgb_array"],
+        "is_parallelizable": True,
+        "render_fps": RENDER_FPS,
+    }
+
+
+def parallel_env(**kwargs: Any) -> CooperativeCollectionEnv:
+    """The parallel env; keyword arguments as in the module docstring."""
+    return CooperativeCollectionEnv(**kwargs)
+
+
+def raw_env(**kwargs: Any) -> AECEnv:
+    """The AEC env without wrappers (PettingZoo's ``parallel_to_aec`` of :func:`parallel_env`)."""
+    return parallel_to_aec_wrapper(parallel_env(**kwargs))
+
+
+def env(**kwargs: Any) -> AECEnv:
+    """The AEC env with PettingZoo's order enforcing (out-of-bounds actions already raise)."""
+    return wrappers.OrderEnforcingWrapper(raw_env(**kwargs))
+
+
+def vec_env(n_envs: int, **kwargs: Any) -> VecParticleEnv:
+    """``n_envs`` worlds stepped together, auto-resetting (:class:`~envs.vec_env.VecParticleEnv`)."""
+    return VecParticleEnv(task="collection", num_envs=n_envs, name=NAME, **kwargs)

@@ -1,0 +1,85 @@
+"""
+# Cooperative navigation (this project's sparse variant)
+
+The paper names cooperative navigation (Appendix 1) but gives no reward for it. This is the
+project's own variant (SPEC §4): MPE's `simple_spread` task with the sparse reward and the world of
+cooperative collection. It is not the paper's and not MPE's reward.
+
+| Import               | `from envs import cooperative_navigation_v0`          |
+|----------------------|-------------------------------------------------------|
+| Actions              | Continuous                                            |
+| Parallel API         | Yes                                                   |
+| Manual Control       | No                                                    |
+| Agents               | `agents= [agent_0, agent_1, agent_2]`                 |
+| Agent Count          | `n_agents` (default 3)                                |
+| Action Shape         | (2,)                                                  |
+| Action Values        | Box(-1.0, 1.0, (2,), float32): planar force           |
+| Observation Shape    | (4 + 2N + 2(N-1),) = (14,) for N = 3; + N flags       |
+| Observation Values   | (-inf, inf), float32                                  |
+
+Same point masses and dynamics as cooperative collection (Eq. 29). N landmarks; landmark k is
+*covered* while some agent is within ζ = 0.02 m of it (inclusive); coverage is **not** sticky.
+Every step each agent receives
+
+    r_i = -(number of landmarks not covered now) - collision_cost · (agents it collided with this step)
+
+The episode terminates (success) when every landmark is covered at the same time and is truncated
+after `max_cycles` steps. `static_goals`, `goals=` and the observation are as in cooperative
+collection; with `observe_visited=True` the flags are the current coverage. `n_visited` in the
+infos counts the landmarks covered after this step.
+
+### Arguments
+
+``` python
+cooperative_navigation_v0.parallel_env(n_agents=3, max_cycles=200, static_goals=False, goals=None,
+    goal_radius=0.02, dt=0.02, damping=0.9, mass=1.0, max_speed=1.0, agent_diameter=0.05,
+    collision_cost=1.0, arena_size=1.0, force_scaling="paper", observe_visited=False, render_mode=None)
+```
+"""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar
+
+from pettingzoo import AECEnv
+from pettingzoo.utils import wrappers
+from pettingzoo.utils.conversions import parallel_to_aec_wrapper
+
+from envs._common import RENDER_FPS
+from envs.particle_env import ParticleParallelEnv
+from envs.vec_env import VecParticleEnv
+
+ENV_ID = "CooperativeNavigation-v0"
+NAME = "cooperative_navigation_v0"
+
+
+class CooperativeNavigationEnv(ParticleParallelEnv):
+    """Cooperative navigation (project variant) as a PettingZoo ``ParallelEnv``; see the module docstring."""
+
+    task: ClassVar[str] = "navigation"
+    metadata: ClassVar[dict[str, Any]] = {
+        "name": NAME,
+        "render_modes": ["rgb_array"],
+        "is_parallelizable": True,
+        "render_fps": RENDER_FPS,
+    }
+
+
+def parallel_env(**kwargs: Any) -> CooperativeNavigationEnv:
+    """The parallel env; keyword arguments as in the module docstring."""
+    return CooperativeNavigationEnv(**kwargs)
+
+
+def raw_env(**kwargs: Any) -> AECEnv:
+    """The AEC env without wrappers (PettingZoo's ``parallel_to_aec`` of :func:`parallel_env`)."""
+    return parallel_to_aec_wrapper(parallel_env(**kwargs))
+
+
+def env(**kwargs: Any) -> AECEnv:
+    """The AEC env with PettingZoo's order enforcing (out-of-bounds actions already raise)."""
+    return wrappers.OrderEnforcingWrapper(raw_env(**kwargs))
+
+
+def vec_env(n_envs: int, **kwargs: Any) -> VecParticleEnv:
+    """``n_envs`` worlds stepped together, auto-resetting (:class:`~envs.vec_env.VecParticleEnv`)."""
+    return VecParticleEnv(task="navigation", num_envs=n_envs, name=NAME, **kwargs)

@@ -1,0 +1,153 @@
+"""The single-world PettingZoo ``ParallelEnv`` of the particle worlds: the batched core with B = 1."""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar
+
+import gymnasium
+import numpy as np
+from pettingzoo import ParallelEnv
+
+from envs._common import RENDER_FPS, ParticleEnvBase
+
+
+class ParticleParallelEnv(ParticleEnvBase, ParallelEnv):
+    """One particle world as a PettingZoo ``ParallelEnv``; subclasses fix ``task`` and ``metadata``.
+
+    Observations are float32 (obs_dim,), rewards Python floats, terminations/truncations Python
+    bools, and ``infos[agent] = {"success": bool, "n_visited": int, "collisions": int}`` (this
+    step's collisions of that agent). Once the episode ends ``agents`` is ``[]``; call ``reset``.
+    ``reset(seed=s)`` seeds the world's generator with ``s``; ``reset()`` goes on drawing from it,
+    which is what world b of a :class:`~envs.vec_env.VecParticleEnv` seeded ``s - b`` does when it
+    auto-resets. ``options`` are accepted and ignored.
+    """
+
+    task: ClassVar[str] = "collection"
+    metadata: ClassVar[dict[str, Any]] = {
+        "name": "particle_world",
+        "render_modes": ["rgb_array"],
+        "is_parallelizable": True,
+        "render_fps": RENDER_FPS,
+    }
+
+    def __init__(
+        self,
+        n_agents: int = 3,
+        max_cycles: int = 200,
+        static_goals: bool = False,
+        goals: Any = None,
+        goal_radius: float = 0.02,
+        dt: float = 0.02,
+        damping: float = 0.9,
+        mass: float = 1.0,
+        max_speed: float = 1.0,
+        agent_diameter: float = 0.05,
+        collision_cost: float = 1.0,
+        arena_size: float = 1.0,
+        force_scaling: str = "paper",
+        observe_visited: bool = False,
+        render_mode: str | None = None,
+    ) -> None:
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}")
+        self._init_world(
+            self.task,
+            1,
+            dict(
+                n_agents=n_agents, max_cycles=max_cycles, static_goals=static_goals, goals=goals,
+                goal_radius=goal_radius, dt=dt, damping=damping, mass=mass, max_speed=max_speed,
+                agent_diameter=agent_diameter, collision_cost=collision_cost, arena_size=arena_size,
+                force_scaling=force_scaling, observe_visited=observe_visited,
+            ),
+        )  # fmt: skip
+        self.render_mode = render_mode
+        self.agents: list[str] = []
+        self._started = False
+
+    def reset(
+        self, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[dict[str, np.ndarray], dict[str, dict[str, Any]]]:
+        """Start an episode; returns ``(observations, infos)``."""
+        if seed is not None or not self.world.seeded:
+            self.world.seed(seed)
+        self.world.reset_worlds()
+        self.agents = self.possible_agents[:]
+        self._started = True
+        infos = {a: {"success": False, "n_visited": 0, "collisions": 0} for a in self.agents}
+        return self._observations(), infos
+
+    def step(
+        self, actions: dict[str, Any]
+    ) -> tuple[
+        dict[str, np.ndarray], dict[str, float], dict[str, bool], dict[str, bool], dict[str, dict[str, Any]]
+    ]:
+        """Apply one force (2,) in [-1, 1] per agent; returns obs, rewards, terminations, truncations, infos."""
+        if not self.agents:
+            what = "the episode is over" if self._started else "the env was not reset"
+            raise RuntimeError(f"step() called but {what}; call reset() first")
+        out = self.world.step(self._stack_actions(actions, (2,)))
+        obs = self._observations()
+        rewards = out["rewards"][0].tolist()
+        terminated, truncated = bool(out["terminated"][0]), bool(out["truncated"][0])
+        success, n_visited = bool(out["success"][0]), int(out["n_visited"][0])
+        collisions = out["collisions"][0].tolist()
+        agents = self.possible_agents
+        infos = {
+            a: {"success": success, "n_visited": n_visited, "collisions": collisions[i]} for i, a in enumerate(agents)
+        }
+        if terminated or truncated:
+            self.agents = []
+        return (
+            obs,
+            {a: rewards[i] for i, a in enumerate(agents)},
+            dict.fromkeys(agents, terminated),
+            dict.fromkeys(agents, truncated),
+            infos,
+        )
+
+    def _observations(self) -> dict[str, np.ndarray]:
+        obs = self.world.observe()  # (N, 1, obs_dim), a fresh array each call
+        return {a: obs[i, 0] for i, a in enumerate(self.possible_agents)}
+
+    def set_state(self, positions: Any, velocities: Any = None, goals: Any = None, visited: Any = None,
+                  steps: int = 0) -> dict[str, np.ndarray]:  # fmt: skip
+        """Test hook: put the world in a given state and return the observations of it.
+
+        ``positions``/``velocities`` (N, 2) (velocities default to 0), ``goals`` (N, 2) (default:
+        keep), ``visited`` (N,) bool (default all False), ``steps`` already taken in the episode.
+        The episode is live afterwards; the static goal layout and the generator are untouched.
+        """
+        if not self.world.seeded:
+            self.world.seed(None)
+            self.world.reset_worlds()
+        self.world.set_state(
+            np.asarray(positions, dtype=np.float64)[None],
+            None if velocities is None else np.asarray(velocities, dtype=np.float64)[None],
+            None if goals is None else np.asarray(goals, dtype=np.float64)[None],
+            None if visited is None else np.asarray(visited)[None],
+            [steps],
+        )
+        self.agents = self.possible_agents[:]
+        self._started = True
+        return self._observations()
+
+    def get_state(self) -> dict[str, np.ndarray]:
+        """Copies of the state: ``positions``, ``velocities``, ``goals`` (N, 2), ``visited`` (N,), ``steps``."""
+        w = self.world
+        return {
+            "positions": w.pos[0].copy(),
+            "velocities": w.vel[0].copy(),
+            "goals": w.goals[0].copy(),
+            "visited": w.visited[0].copy(),
+            "steps": int(w.steps[0]),
+        }
+
+    def render(self) -> np.ndarray | None:
+        """The current frame (300, 300, 3) uint8 when ``render_mode="rgb_array"``, else a warning and ``None``."""
+        if self.render_mode is None:
+            gymnasium.logger.warn("You are calling render method without specifying any render mode.")
+            return None
+        return self._frame(0)
+
+    def close(self) -> None:
+        """Nothing to release: rendering is numpy only."""

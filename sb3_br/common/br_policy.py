@@ -1,0 +1,182 @@
+"""What br-TD3 and br-SAC policies add to SB3's: the joint task critic, the native cost critic,
+the best-response networks (SPEC §2, Eqs. 15-18), and the bookkeeping of the agent layout.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.policies import ContinuousCritic
+from stable_baselines3.common.torch_layers import create_mlp
+from stable_baselines3.common.type_aliases import Schedule
+from torch import nn
+
+BR_MODES = ("dyadic", "nature")
+DEFAULT_NET_ARCH = [64, 64]  # Table A3: (64, 64) hidden layers for every network
+
+
+class BestResponse(nn.Module):
+    """Agent i's model of the others, ``π_br : (s_i, a_i) -> a_-i`` (deterministic, tanh).
+
+    ``mode="nature"`` (Eq. 17): one network whose output is the whole ``a_-i``.
+    ``mode="dyadic"`` (Eq. 18): one network ``π_br^j : (s_i, a_i) -> a_j`` per other agent j,
+    their outputs concatenated in agent order.
+
+    :param obs_dim: flat size of the agent's observation
+    :param own_action_dim: size of ``a_i``
+    :param other_action_dims: sizes of ``a_j`` for j != i, in agent order
+    :param mode: ``"dyadic"`` or ``"nature"``
+    :param net_arch: hidden layer sizes of each network
+    :param activation_fn: hidden activation
+    """
+
+    def __init__(
+        self,
+        obs_dim: int,
+        own_action_dim: int,
+        other_action_dims: Sequence[int],
+        mode: str,
+        net_arch: Sequence[int],
+        activation_fn: type[nn.Module] = nn.ReLU,
+    ) -> None:
+        super().__init__()
+        if mode not in BR_MODES:
+            raise ValueError(f"br_mode must be one of {BR_MODES}, got {mode!r}.")
+        if not other_action_dims:
+            raise ValueError("A best-response model needs at least one other agent (n_agents >= 2).")
+        self.mode = mode
+        in_dim = obs_dim + own_action_dim
+        out_dims = [int(sum(other_action_dims))] if mode == "nature" else [int(d) for d in other_action_dims]
+        self.heads = nn.ModuleList(
+            nn.Sequential(*create_mlp(in_dim, d, list(net_arch), activation_fn, squash_output=True)) for d in out_dims
+        )
+
+    def forward(self, obs: th.Tensor, own_action: th.Tensor) -> th.Tensor:
+        """Predicted ``a_-i``, shape (batch, sum_{j != i} d_j), agent order."""
+        x = th.cat([obs.flatten(1), own_action], dim=1)
+        return th.cat([head(x) for head in self.heads], dim=1)
+
+
+def insert_own_action(own: th.Tensor, others: th.Tensor, own_offset: int) -> th.Tensor:
+    """Joint action ``(a_0 … a_{N-1})`` from ``a_i`` and ``a_-i`` (both in agent order)."""
+    return th.cat([others[:, :own_offset], own, others[:, own_offset:]], dim=1)
+
+
+class BRPolicyMixin:
+    """Extra networks of a br-AC policy, mixed into SB3's ``TD3Policy`` / ``SACPolicy``.
+
+    The host's ``critic`` becomes the task critic ``Q_int`` over the joint action (``make_critic``
+    is overridden); this mixin adds the native cost critic ``Q_nat`` over the own action, the
+    best-response model, their targets and optimizers.
+    """
+
+    observation_space: spaces.Space
+    action_space: spaces.Box
+    critic_kwargs: dict[str, Any]
+    optimizer_class: type[th.optim.Optimizer]
+    optimizer_kwargs: dict[str, Any]
+    device: th.device
+
+    def _init_br_layout(
+        self, action_dims: Sequence[int] | None, agent_index: int, br_mode: str, br_net_arch: Sequence[int] | None
+    ) -> None:
+        # Called before the host's __init__, which builds the networks and needs the layout.
+        if action_dims is None:
+            raise ValueError("A br-AC policy needs action_dims (every agent's action size, agent order).")
+        self.action_dims = [int(d) for d in action_dims]
+        if not 0 <= agent_index < len(self.action_dims):
+            raise ValueError(f"agent_index {agent_index} out of range for {len(self.action_dims)} agents.")
+        if br_mode not in BR_MODES:
+            raise ValueError(f"br_mode must be one of {BR_MODES}, got {br_mode!r}.")
+        self.agent_index = int(agent_index)
+        self.br_mode = br_mode
+        self.br_net_arch = list(br_net_arch) if br_net_arch is not None else None
+        self.own_offset = int(sum(self.action_dims[: self.agent_index]))
+
+    @property
+    def joint_action_space(self) -> spaces.Box:
+        """Box(-1, 1) over the joint action (what the task critic reads)."""
+        return spaces.Box(-1.0, 1.0, shape=(sum(self.action_dims),), dtype=np.float32)
+
+    def make_critic(self, features_extractor: Any = None) -> ContinuousCritic:
+        """Task critic ``Q_int(s_i, a)`` over the joint action (Eq. 16), twin."""
+        kwargs = self._update_features_extractor(  # type: ignore[attr-defined]
+            {**self.critic_kwargs, "action_space": self.joint_action_space}, features_extractor
+        )
+        return ContinuousCritic(**kwargs).to(self.device)
+
+    def make_native_critic(self) -> ContinuousCritic:
+        """Native cost critic ``Q_nat(s_i, a_i)`` over the own action (Eq. 15), twin."""
+        kwargs = self._update_features_extractor(  # type: ignore[attr-defined]
+            {**self.critic_kwargs, "action_space": self.action_space}, None
+        )
+        return ContinuousCritic(**kwargs).to(self.device)
+
+    def make_best_response(self) -> BestResponse:
+        """The best-response model of the other agents (Eq. 17 or 18)."""
+        others = [d for j, d in enumerate(self.action_dims) if j != self.agent_index]
+        arch = self.br_net_arch if self.br_net_arch is not None else self.critic_kwargs["net_arch"]
+        return BestResponse(
+            int(np.prod(self.observation_space.shape)),
+            self.action_dims[self.agent_index],
+            others,
+            self.br_mode,
+            arch,
+            self.critic_kwargs["activation_fn"],
+        ).to(self.device)
+
+    def _build_br(self, lr_schedule: Schedule) -> None:
+        """Native critic, best response, their targets (equal at start) and Adam optimizers."""
+        self.native_critic = self.make_native_critic()
+        self.native_critic_target = self.make_native_critic()
+        self.native_critic_target.load_state_dict(self.native_critic.state_dict())
+        self.native_critic.optimizer = self.optimizer_class(
+            self.native_critic.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs
+        )
+        self.br = self.make_best_response()
+        self.br_target = self.make_best_response()
+        self.br_target.load_state_dict(self.br.state_dict())
+        self.br.optimizer = self.optimizer_class(self.br.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs)
+        self.native_critic_target.set_training_mode(False)
+        self.br_target.train(False)
+
+    def joint_action(self, own: th.Tensor, others: th.Tensor) -> th.Tensor:
+        """Joint action from this agent's action and the (predicted) others', agent order."""
+        return insert_own_action(own, others, self.own_offset)
+
+    def own_action(self, joint: th.Tensor) -> th.Tensor:
+        """This agent's slice ``a_i`` of a joint action."""
+        return joint[:, self.own_offset : self.own_offset + self.action_dims[self.agent_index]]
+
+    def _br_constructor_parameters(self) -> dict[str, Any]:
+        return {
+            "action_dims": self.action_dims,
+            "agent_index": self.agent_index,
+            "br_mode": self.br_mode,
+            "br_net_arch": self.br_net_arch,
+        }
+
+    def _set_br_training_mode(self, mode: bool) -> None:
+        self.native_critic.set_training_mode(mode)
+        self.br.train(mode)
+
+
+def cost_estimate(rewards: th.Tensor, agent_index: int, mode: str = "max") -> th.Tensor:
+    """``GetCost`` of Eq. 14: agent i's cost from the joint reward, shape (batch, 1).
+
+    ``mode="max"`` (default): ``max(mean_j r_j - r_i, 0)``, non-negative as the text requires.
+    ``mode="paper_min"``: ``min(mean_j r_j - r_i, 0)``, Eq. 14 as printed.
+    """
+    gap = rewards.mean(dim=1, keepdim=True) - rewards[:, agent_index : agent_index + 1]
+    if mode == "max":
+        return gap.clamp(min=0.0)
+    if mode == "paper_min":
+        return gap.clamp(max=0.0)
+    raise ValueError(f"cost_estimate must be 'max' or 'paper_min', got {mode!r}.")
+
+
+COST_ESTIMATES = ("max", "paper_min")

@@ -1,0 +1,451 @@
+"""The team façade: N independent SB3 learners run in lockstep on one multi-agent env.
+
+The team owns the loop (act, step, store, train) and nothing of any agent's learning: each
+agent's ``train()`` is its own SB3 method, fed from its own buffer, with its own random stream.
+"""
+
+from __future__ import annotations
+
+import copy
+import sys
+import time
+from collections import deque
+from typing import Any, ClassVar
+
+import numpy as np
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList, ConvertCallback, ProgressBarCallback
+from stable_baselines3.common.logger import Logger
+from stable_baselines3.common.noise import ActionNoise, VectorizedActionNoise
+from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
+from stable_baselines3.common.type_aliases import MaybeCallback, TrainFrequencyUnit
+from stable_baselines3.common.utils import configure_logger
+
+from sb3_br.common import save_load
+from sb3_br.common.learner import AgentSpaceEnv, PrefixedLogger, store_own_transition
+from sb3_br.common.rng import AgentRNG
+from sb3_br.common.vec_env import MultiAgentVecEnv, TeamStep, as_team_env
+
+# Keyword arguments that belong to the team, never forwarded to a learner as such.
+_TEAM_KWARGS = ("seed", "verbose", "tensorboard_log", "device")
+
+
+def _noise_for(noise: ActionNoise | None, n_envs: int) -> ActionNoise | None:
+    """One independent noise process per world (a loaded model may have run another number)."""
+    if isinstance(noise, VectorizedActionNoise):
+        if noise.n_envs == n_envs:
+            return noise
+        noise = noise.base_noise
+    if noise is None or n_envs == 1:
+        return noise
+    return VectorizedActionNoise(noise, n_envs)
+
+
+class TeamAlgorithm:
+    """Base class of the team algorithms (BRTD3, BRSAC, MADDPG, MASAC, ITD3, ISAC).
+
+    :param policy: the learners' policy (``"MlpPolicy"`` or a class)
+    :param env: a PettingZoo ``ParallelEnv`` with Box spaces, an ``envs.make_vec`` batch, or a
+        :class:`~sb3_br.common.vec_env.MultiAgentVecEnv`
+    :param agent_kwargs: per-agent overrides of the learner keyword arguments, agent -> dict
+    :param seed: team seed; agent i's learner is seeded ``seed + i`` and the env ``seed``
+    :param verbose: 0 silent, 1 progress logs (stdout), 2 debug
+    :param tensorboard_log: folder for TensorBoard logs (``None``: none)
+    :param device: torch device of every learner
+    :param learner_kwargs: SB3 keyword arguments of every learner (``learning_rate``,
+        ``buffer_size``, ``learning_starts``, ``batch_size``, ``tau``, ``gamma``, ``train_freq``,
+        ``gradient_steps``, ``action_noise``, ``policy_kwargs``, ...)
+
+    ``total_timesteps`` and ``num_timesteps`` count transitions: joint steps of one world times
+    the number of worlds, as SB3 counts steps of a VecEnv. ``train_freq`` counts transitions
+    (``(k, "step")``) or finished episodes (``(k, "episode")``) summed over all worlds, and every
+    ``k`` of them trigger one round of ``gradient_steps``: with B worlds the update-to-data ratio
+    is the same as with one (SB3 instead refuses episodic ``train_freq`` with several envs).
+    """
+
+    learner_class: ClassVar[type[OffPolicyAlgorithm]]
+    default_learner_kwargs: ClassVar[dict[str, Any]] = {}
+
+    def __init__(
+        self,
+        policy: str | type,
+        env: Any,
+        *,
+        agent_kwargs: dict[str, dict[str, Any]] | None = None,
+        seed: int | None = None,
+        verbose: int = 0,
+        tensorboard_log: str | None = None,
+        device: str = "auto",
+        _init_setup_model: bool = True,
+        **learner_kwargs: Any,
+    ) -> None:
+        self.policy = policy
+        self.seed = seed
+        self.verbose = verbose
+        self.tensorboard_log = tensorboard_log
+        self.device = device
+        self.learner_kwargs = learner_kwargs
+        self.agent_kwargs = dict(agent_kwargs or {})
+        self.env: MultiAgentVecEnv | None = None
+        self.agents: dict[str, OffPolicyAlgorithm] = {}
+        self.num_timesteps = 0
+        self._total_timesteps = 0
+        self._num_timesteps_at_start = 0
+        self._episode_num = 0
+        self.n_success_episodes = 0
+        self.stats_window_size = int(learner_kwargs.get("stats_window_size", 100))
+        self.ep_info_buffer: deque[dict[str, Any]] = deque(maxlen=self.stats_window_size)
+        self._logger: Logger | None = None
+        self._last_obs: dict[str, np.ndarray] | None = None
+        if env is not None:
+            self._set_spaces_from(as_team_env(env))
+        if _init_setup_model:
+            if self.env is None:
+                raise ValueError(f"{type(self).__name__} needs an env to build its learners.")
+            self._setup_model()
+
+    # ------------------------------------------------------------------ construction
+    def _set_spaces_from(self, env: MultiAgentVecEnv) -> None:
+        self.env = env
+        self.agent_names = list(env.agents)
+        self.observation_spaces = dict(env.observation_spaces)
+        self.action_spaces = dict(env.action_spaces)
+        self.env_action_spaces = dict(env.env_action_spaces)
+        self.action_dims = list(env.action_dims)
+        offsets = np.cumsum([0, *self.action_dims])
+        self.action_slices = [slice(int(offsets[i]), int(offsets[i + 1])) for i in range(len(self.action_dims))]
+
+    @property
+    def n_agents(self) -> int:
+        """Number of agents N."""
+        return len(self.agent_names)
+
+    @property
+    def n_envs(self) -> int:
+        """Number of worlds B stepped together."""
+        assert self.env is not None
+        return self.env.num_envs
+
+    def _learner_specific_kwargs(self, agent_index: int) -> dict[str, Any]:
+        """Keyword arguments a subclass adds for agent ``agent_index`` (e.g. the agent layout)."""
+        return {}
+
+    def _learner_kwargs_for(self, agent: str) -> dict[str, Any]:
+        unknown = sorted(set(self.agent_kwargs) - set(self.agent_names))
+        if unknown:
+            raise ValueError(f"agent_kwargs names unknown agents {unknown}; the env's agents are {self.agent_names}.")
+        kwargs = {**self.default_learner_kwargs, **self.learner_kwargs, **self.agent_kwargs.get(agent, {})}
+        for key in _TEAM_KWARGS:
+            if key in kwargs:
+                raise ValueError(f"{key!r} is a team-level argument; pass it to the team, not per agent ({agent!r}).")
+        # Each agent gets its own noise process: a shared one would couple their exploration.
+        if isinstance(kwargs.get("action_noise"), ActionNoise):
+            kwargs["action_noise"] = copy.deepcopy(kwargs["action_noise"])
+        kwargs.pop("stats_window_size", None)
+        return kwargs
+
+    def _setup_model(self) -> None:
+        assert self.env is not None
+        for i, name in enumerate(self.agent_names):
+            seed_i = None if self.seed is None else self.seed + i
+            rng = AgentRNG(seed_i)
+            space_env = AgentSpaceEnv(self.observation_spaces[name], self.action_spaces[name], self.n_envs, name)
+            with rng:  # SB3 seeds the global generators while it builds the networks.
+                learner = self.learner_class(
+                    self.policy,
+                    space_env,
+                    seed=seed_i,
+                    device=self.device,
+                    verbose=0,
+                    **{**self._learner_specific_kwargs(i), **self._learner_kwargs_for(name)},
+                )
+            learner.team_rng = rng
+            self.agents[name] = learner
+        if self.verbose >= 1:
+            device = next(iter(self.agents.values())).device
+            print(f"{type(self).__name__}: {self.n_agents} agents on {self.n_envs} world(s), device {device}")
+
+    # ------------------------------------------------------------------ SB3 protocol
+    @property
+    def logger(self) -> Logger:
+        """The team's SB3 logger (agents log through prefixed views of it)."""
+        if self._logger is None:
+            self._logger = configure_logger(self.verbose, None, "", True)
+        return self._logger
+
+    def set_logger(self, logger: Logger) -> None:
+        """Use ``logger`` for the team and every agent (agent keys are prefixed with its name)."""
+        self._logger = logger
+        for name, learner in self.agents.items():
+            learner.set_logger(PrefixedLogger(logger, name))
+
+    def get_env(self) -> MultiAgentVecEnv | None:
+        """The team's multi-agent vec env."""
+        return self.env
+
+    def get_vec_normalize_env(self) -> None:
+        """No observation normalization wrapper is used by teams (SB3 callback protocol)."""
+        return None
+
+    def set_env(self, env: Any) -> None:
+        """Attach a new env with the same agents and spaces (refuses one that differs)."""
+        team_env = as_team_env(env)
+        save_load.check_env_matches(self, team_env)
+        if self.env is not None and team_env.num_envs != self.n_envs:
+            raise ValueError(
+                f"The new env runs {team_env.num_envs} worlds but the learners were built for {self.n_envs}; "
+                f"use {type(self).__name__}.load(path, env) to change the number of worlds."
+            )
+        self._set_spaces_from(team_env)
+        self._last_obs = None
+
+    # ------------------------------------------------------------------ acting
+    def _sample_action(self, learner: OffPolicyAlgorithm, obs: np.ndarray) -> np.ndarray:
+        """Exploration action of one agent for every world, normalized to [-1, 1]."""
+        dim = int(np.prod(learner.action_space.shape))
+        if learner.num_timesteps < learner.learning_starts:
+            return np.random.uniform(-1.0, 1.0, size=(len(obs), dim)).astype(np.float32)
+        action, _ = learner.predict(obs, deterministic=False)
+        action = np.asarray(action, dtype=np.float32).reshape(len(obs), dim)
+        if learner.action_noise is not None:
+            action = np.clip(action + learner.action_noise(), -1.0, 1.0)
+        return action
+
+    def predict(
+        self,
+        observation: dict[str, np.ndarray],
+        state: Any = None,
+        episode_start: np.ndarray | None = None,
+        deterministic: bool = False,
+    ) -> tuple[dict[str, np.ndarray], None]:
+        """Actions of every agent, each from its own observation only, in the env's own bounds.
+
+        :param observation: agent -> observation (``(obs_dim,)`` or a batch ``(B, obs_dim)``)
+        :return: (agent -> action, None), mirroring SB3's ``(action, state)``
+        """
+        if not isinstance(observation, dict):
+            raise ValueError(f"observation must be a dict agent -> array with keys {self.agent_names}.")
+        missing = [a for a in self.agent_names if a not in observation]
+        unknown = sorted(set(observation) - set(self.agent_names))
+        if missing or unknown:
+            raise ValueError(f"observation keys must be {self.agent_names}; missing {missing}, unknown {unknown}.")
+        actions = {}
+        for name in self.agent_names:
+            learner = self.agents[name]
+            with learner.team_rng:
+                act, _ = learner.predict(np.asarray(observation[name], dtype=np.float32), deterministic=deterministic)
+            space = self.env_action_spaces[name]
+            actions[name] = (space.low + (np.asarray(act) + 1.0) * (space.high - space.low) / 2.0).astype(space.dtype)
+        return actions, None
+
+    # ------------------------------------------------------------------ learning
+    def _init_callback(self, callback: MaybeCallback, progress_bar: bool) -> BaseCallback:
+        if isinstance(callback, list):
+            callback = CallbackList(callback)
+        if not isinstance(callback, BaseCallback):
+            callback = ConvertCallback(callback)
+        if progress_bar:
+            callback = CallbackList([callback, ProgressBarCallback()])
+        callback.init_callback(self)  # type: ignore[arg-type]
+        return callback
+
+    def _setup_learn(
+        self,
+        total_timesteps: int,
+        callback: MaybeCallback,
+        reset_num_timesteps: bool,
+        tb_log_name: str,
+        progress_bar: bool,
+    ) -> tuple[int, BaseCallback]:
+        if self.env is None:
+            raise ValueError(f"{type(self).__name__} has no env: pass env= to load() or call set_env() first.")
+        self.start_time = time.time_ns()
+        if reset_num_timesteps:
+            self.num_timesteps = 0
+            self._episode_num = 0
+            self.n_success_episodes = 0
+            self.ep_info_buffer = deque(maxlen=self.stats_window_size)
+        else:
+            total_timesteps += self.num_timesteps
+        self._total_timesteps = total_timesteps
+        self._num_timesteps_at_start = self.num_timesteps
+        if reset_num_timesteps or self._last_obs is None:
+            self._last_obs = self.env.reset(seed=self.seed)
+            self._ep_rewards = np.zeros((self.n_envs, self.n_agents), dtype=np.float64)
+            self._ep_lengths = np.zeros(self.n_envs, dtype=np.int64)
+            self._train_counters = {name: 0 for name in self.agent_names}
+            self._since_train = {name: 0 for name in self.agent_names}
+        self.set_logger(configure_logger(self.verbose, self.tensorboard_log, tb_log_name, reset_num_timesteps))
+        for learner in self.agents.values():
+            learner.num_timesteps = self.num_timesteps
+            learner._total_timesteps = total_timesteps
+            learner.action_noise = _noise_for(learner.action_noise, self.n_envs)
+        return total_timesteps, self._init_callback(callback, progress_bar)
+
+    def learn(
+        self,
+        total_timesteps: int,
+        callback: MaybeCallback = None,
+        log_interval: int | None = 4,
+        tb_log_name: str | None = None,
+        reset_num_timesteps: bool = True,
+        progress_bar: bool = False,
+    ) -> TeamAlgorithm:
+        """Train every agent in lockstep for ``total_timesteps`` transitions (SB3 semantics).
+
+        :param callback: SB3 callback(s); ``self.model`` in them is this team
+        :param log_interval: dump the logs every ``log_interval`` finished episodes
+        :param tb_log_name: TensorBoard run name (default: the class name)
+        :param reset_num_timesteps: start counting from 0 (False: continue a previous run)
+        :param progress_bar: show a progress bar (tqdm/rich)
+        """
+        tb_log_name = tb_log_name or type(self).__name__
+        total_timesteps, callback = self._setup_learn(
+            total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar
+        )
+        callback.on_training_start(locals(), globals())
+        callback.on_rollout_start()
+        while self.num_timesteps < total_timesteps:
+            if not self._team_step(callback, log_interval):
+                break
+        callback.on_rollout_end()
+        callback.on_training_end()
+        return self
+
+    def _team_step(self, callback: BaseCallback, log_interval: int | None) -> bool:
+        """Act, step the worlds, store, and train the agents that are due. False stops training."""
+        assert self.env is not None and self._last_obs is not None
+        obs = self._last_obs
+        actions = {}
+        for name in self.agent_names:
+            learner = self.agents[name]
+            with learner.team_rng:
+                actions[name] = self._sample_action(learner, obs[name])
+        step = self.env.step(actions)
+        self.num_timesteps += self.n_envs
+        for learner in self.agents.values():
+            learner.num_timesteps = self.num_timesteps
+        self._store_transitions(obs, step)
+        callback.update_locals(locals())
+        if not callback.on_step():
+            return False
+        n_finished = self._update_episodes(step, log_interval)
+        self._last_obs = step.observations
+        due = self._due_gradient_steps(n_finished)
+        if due:
+            callback.on_rollout_end()
+            self.train_agents(due)
+            callback.on_rollout_start()
+        return True
+
+    def _store_transitions(self, obs: dict[str, np.ndarray], step: TeamStep) -> None:
+        """Put each agent's transition in its own buffer (what it may see, nothing more)."""
+        for i, name in enumerate(self.agent_names):
+            learner = self.agents[name]
+            store = getattr(learner, "store_team_transition", None)
+            if store is not None:
+                store(obs[name], step.next_observations[name], step.joint_action, step.joint_reward,
+                      step.terminated, step.truncated)
+            else:
+                store_own_transition(learner, i, self.action_slices[i], obs[name], step.next_observations[name],
+                                     step.joint_action, step.joint_reward, step.terminated, step.truncated)
+
+    def _update_episodes(self, step: TeamStep, log_interval: int | None) -> int:
+        """Episode statistics, noise resets and log dumps for worlds that just finished."""
+        self._ep_rewards += step.joint_reward
+        self._ep_lengths += 1
+        done = np.flatnonzero(step.dones)
+        if len(done) == 0:
+            return 0
+        for b in done:
+            success = bool(step.success[b])
+            self.ep_info_buffer.append(
+                {"r": float(self._ep_rewards[b].mean()), "l": int(self._ep_lengths[b]), "success": success,
+                 "r_agents": self._ep_rewards[b].copy()}
+            )
+            self.n_success_episodes += int(success)
+        self._ep_rewards[done] = 0.0
+        self._ep_lengths[done] = 0
+        for learner in self.agents.values():
+            noise = learner.action_noise
+            if isinstance(noise, VectorizedActionNoise):
+                noise.reset(done.tolist())
+            elif noise is not None:
+                noise.reset()
+        before = self._episode_num
+        self._episode_num += len(done)
+        if log_interval and before // log_interval != self._episode_num // log_interval:
+            self.dump_logs()
+        return len(done)
+
+    def _due_gradient_steps(self, n_finished: int) -> dict[str, int]:
+        """Gradient steps each agent owes now, from its own ``train_freq``/``gradient_steps``."""
+        due = {}
+        for name, learner in self.agents.items():
+            freq = learner.train_freq
+            self._since_train[name] += self.n_envs
+            self._train_counters[name] += self.n_envs if freq.unit == TrainFrequencyUnit.STEP else n_finished
+            rounds, self._train_counters[name] = divmod(self._train_counters[name], freq.frequency)
+            if rounds == 0 or self.num_timesteps <= learner.learning_starts:
+                continue
+            steps = learner.gradient_steps * rounds if learner.gradient_steps >= 0 else self._since_train[name]
+            self._since_train[name] = 0
+            if steps > 0:
+                due[name] = steps
+        return due
+
+    def train_agents(self, gradient_steps: dict[str, int] | int, agents: list[str] | None = None) -> None:
+        """Run each agent's own SB3 ``train()`` from its own buffer, in its own random stream.
+
+        :param gradient_steps: agent -> number of steps, or one number for every agent
+        :param agents: restrict to these agents (default: all, or the keys of ``gradient_steps``)
+        """
+        if isinstance(gradient_steps, int):
+            gradient_steps = {name: gradient_steps for name in (agents or list(self.agents))}
+        for name, steps in gradient_steps.items():
+            if agents is not None and name not in agents:
+                continue
+            learner = self.agents[name]
+            learner._update_current_progress_remaining(self.num_timesteps, max(self._total_timesteps, 1))
+            with learner.team_rng:
+                learner.train(gradient_steps=steps, batch_size=learner.batch_size)
+
+    def dump_logs(self) -> None:
+        """Write rollout and time statistics (SB3's ``_dump_logs`` for a team)."""
+        elapsed = max((time.time_ns() - self.start_time) / 1e9, sys.float_info.epsilon)
+        fps = int((self.num_timesteps - self._num_timesteps_at_start) / elapsed)
+        log = self.logger
+        log.record("time/episodes", self._episode_num, exclude="tensorboard")
+        if self.ep_info_buffer:
+            infos = list(self.ep_info_buffer)
+            log.record("rollout/ep_rew_mean", float(np.mean([e["r"] for e in infos])))
+            log.record("rollout/ep_len_mean", float(np.mean([e["l"] for e in infos])))
+            log.record("rollout/success_rate", float(np.mean([e["success"] for e in infos])))
+            per_agent = np.mean([e["r_agents"] for e in infos], axis=0)
+            for name, value in zip(self.agent_names, per_agent):
+                log.record(f"rollout/{name}/ep_rew_mean", float(value))
+        log.record("rollout/n_success_episodes", self.n_success_episodes)
+        log.record("time/fps", fps)
+        log.record("time/time_elapsed", int(elapsed), exclude="tensorboard")
+        log.record("time/total_timesteps", self.num_timesteps, exclude="tensorboard")
+        log.dump(step=self.num_timesteps)
+
+    # ------------------------------------------------------------------ persistence
+    def save(self, path: Any) -> None:
+        """Write every agent (and the team's layout) to one zip file, atomically."""
+        save_load.save_team(self, path)
+
+    @classmethod
+    def load(cls, path: Any, env: Any = None, device: str = "auto", **kwargs: Any) -> TeamAlgorithm:
+        """Load a team saved by :meth:`save`; ``env`` must have the same agents and spaces."""
+        return save_load.load_team(cls, path, env=env, device=device, **kwargs)
+
+    def save_replay_buffer(self, path: Any) -> None:
+        """Write every agent's replay buffer to one file, atomically."""
+        save_load.save_replay_buffers(self, path)
+
+    def load_replay_buffer(self, path: Any) -> None:
+        """Load every agent's replay buffer written by :meth:`save_replay_buffer`."""
+        save_load.load_replay_buffers(self, path)
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}(agents={self.agent_names}, n_envs={self.env.num_envs if self.env else None})"

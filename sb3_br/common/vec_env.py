@@ -1,0 +1,337 @@
+"""The multi-agent vec env: what the team runner sees of any PettingZoo world.
+
+Three kinds of source are accepted and brought to one batched interface:
+
+* a batch of worlds from :func:`envs.make_vec` (already batched: dicts of arrays with a leading
+  ``n_envs`` axis, auto-reset, terminal observations in infos);
+* a single PettingZoo :class:`~pettingzoo.ParallelEnv` with Box spaces (B = 1), reset here when the
+  episode ends;
+* ``n_envs`` copies of a PettingZoo parallel env, run through SuperSuit
+  (``pettingzoo_env_to_vec_env_v1`` + ``concat_vec_envs_v1``) rather than written again.
+
+On top of that, :class:`MultiAgentVecEnv` validates actions, maps each agent's action from the
+normalized box [-1, 1]^d (what SB3 learners act and store in) to the env's own bounds, and hands
+the runner a :class:`TeamStep`: per agent its own observation batch, the joint action and the joint
+reward in agent order, termination and truncation kept apart, and the true next observation of
+worlds that just finished (their terminal observation), ready for the replay buffers.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+from gymnasium import spaces
+from pettingzoo import ParallelEnv
+
+# Actions may leave [-1, 1] by float round-off; anything beyond this is a caller's bug.
+_ACTION_TOLERANCE = 1e-5
+
+
+class BatchedParallelEnv(Protocol):
+    """The batched interface of :func:`envs.make_vec` that every source is brought to."""
+
+    possible_agents: list[str]
+    num_envs: int
+
+    def observation_space(self, agent: str) -> spaces.Space: ...
+
+    def action_space(self, agent: str) -> spaces.Space: ...
+
+    def reset(self, seed: int | None = None, options: dict | None = None) -> tuple[dict, dict]: ...
+
+    def step(self, actions: dict[str, np.ndarray]) -> tuple[dict, dict, dict, dict, dict]: ...
+
+
+@dataclass
+class TeamStep:
+    """One joint step of B worlds, as the team runner consumes it.
+
+    :param observations: agent -> (B, obs_dim) observation to act on next; for worlds that finished
+        this step, the first observation of their new episode.
+    :param next_observations: agent -> (B, obs_dim) observation reached by this step: equal to
+        ``observations`` except for finished worlds, where it is the terminal observation.
+        This is the ``s_i'`` a replay buffer stores.
+    :param joint_action: (B, sum_j d_j) normalized actions in [-1, 1], concatenated in agent order.
+    :param joint_reward: (B, N) rewards in agent order.
+    :param terminated: (B,) the episode ended in a terminal state (no bootstrap).
+    :param truncated: (B,) the episode was cut by a time limit (bootstrap through it).
+    :param success: (B,) the env's ``success`` info where it reports one, else False.
+    :param infos: the source env's infos, agent -> dict (arrays for batched sources).
+    """
+
+    observations: dict[str, np.ndarray]
+    next_observations: dict[str, np.ndarray]
+    joint_action: np.ndarray
+    joint_reward: np.ndarray
+    terminated: np.ndarray
+    truncated: np.ndarray
+    success: np.ndarray
+    infos: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def dones(self) -> np.ndarray:
+        """(B,) worlds whose episode ended this step, for whatever reason."""
+        return self.terminated | self.truncated
+
+
+def _check_box(agent: str, space: spaces.Space, what: str) -> spaces.Box:
+    if not isinstance(space, spaces.Box):
+        kind = type(space).__name__
+        extra = " Only Box actions are supported (continuous control)." if what == "action" else ""
+        raise ValueError(f"Agent {agent!r}: {what} space must be a gymnasium Box, got {kind} {space}.{extra}")
+    if what == "action" and not (np.all(np.isfinite(space.low)) and np.all(np.isfinite(space.high))):
+        raise ValueError(f"Agent {agent!r}: action space {space} must have finite bounds to be normalized to [-1, 1].")
+    return space
+
+
+class _SingleParallelBatch:
+    """A single PettingZoo ParallelEnv seen as a batch of one world that resets itself."""
+
+    def __init__(self, env: ParallelEnv) -> None:
+        self.env = env
+        self.possible_agents = list(env.possible_agents)
+        self.num_envs = 1
+        self.metadata = getattr(env, "metadata", {})
+
+    def observation_space(self, agent: str) -> spaces.Space:
+        return self.env.observation_space(agent)
+
+    def action_space(self, agent: str) -> spaces.Space:
+        return self.env.action_space(agent)
+
+    def _batch(self, obs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        return {a: np.asarray(obs[a], dtype=np.float32)[None] for a in self.possible_agents}
+
+    def reset(self, seed: int | None = None, options: dict | None = None) -> tuple[dict, dict]:
+        obs, infos = self.env.reset(seed=seed, options=options)
+        return self._batch(obs), {a: {k: np.asarray([v]) for k, v in infos.get(a, {}).items()} for a in obs}
+
+    def step(self, actions: dict[str, np.ndarray]) -> tuple[dict, dict, dict, dict, dict]:
+        obs, rew, term, trunc, info = self.env.step({a: actions[a][0] for a in self.possible_agents})
+        missing = [a for a in self.possible_agents if a not in obs]
+        if missing:
+            raise ValueError(f"Agents {missing} left the episode early; a team needs every agent until the end.")
+        next_obs = self._batch(obs)
+        done = {a: bool(term[a] or trunc[a]) for a in self.possible_agents}
+        if len(set(done.values())) > 1:
+            raise ValueError(f"Agents must finish their episode together, got done flags {done}.")
+        infos: dict[str, dict] = {}
+        for a in self.possible_agents:
+            infos[a] = {k: np.asarray([v]) for k, v in info.get(a, {}).items() if np.isscalar(v)}
+            infos[a]["terminal_observation"] = next_obs[a]
+        if any(done.values()):
+            next_obs, _ = self.reset()
+        rewards = {a: np.asarray([rew[a]], dtype=np.float32) for a in self.possible_agents}
+        terms = {a: np.asarray([term[a]], dtype=bool) for a in self.possible_agents}
+        truncs = {a: np.asarray([trunc[a]], dtype=bool) for a in self.possible_agents}
+        return next_obs, rewards, terms, truncs, infos
+
+    def close(self) -> None:
+        self.env.close()
+
+
+class _SuperSuitBatch:
+    """``n_envs`` copies of a parallel env, run by SuperSuit's vector constructors.
+
+    SuperSuit lays the copies out copy-major, agent-minor ((n_envs * N, ...)); this class reshapes
+    that to one batch per agent. Known gaps handled here: it needs identical spaces for every
+    agent (checked with a clear error before SuperSuit's bare assert), it puts the terminal
+    observation in each slot's info only when the copy finished, and its SB3 wrapper would fold
+    truncation into ``done``; the gymnasium base class used here keeps the two apart.
+    """
+
+    def __init__(self, env: ParallelEnv, n_envs: int) -> None:
+        import supersuit as ss
+
+        self.possible_agents = list(env.possible_agents)
+        first = self.possible_agents[0]
+        for agent in self.possible_agents[1:]:
+            for kind, get in (("observation", env.observation_space), ("action", env.action_space)):
+                if get(agent) != get(first):
+                    raise ValueError(
+                        f"Several copies of an external env (n_envs={n_envs}) need identical {kind} spaces; "
+                        f"agent {agent!r} has {get(agent)} but {first!r} has {get(first)}."
+                    )
+        self._obs_space = env.observation_space(first)
+        self._act_space = env.action_space(first)
+        self.metadata = getattr(env, "metadata", {})
+        self.n_agents = len(self.possible_agents)
+        self.num_envs = n_envs
+        self.venv = ss.concat_vec_envs_v1(ss.pettingzoo_env_to_vec_env_v1(env), n_envs, num_cpus=0, base_class="gymnasium")
+
+    def observation_space(self, agent: str) -> spaces.Space:
+        return self._obs_space
+
+    def action_space(self, agent: str) -> spaces.Space:
+        return self._act_space
+
+    def _split(self, flat: np.ndarray) -> dict[str, np.ndarray]:
+        per_copy = np.asarray(flat).reshape(self.num_envs, self.n_agents, *np.shape(flat)[1:])
+        return {a: per_copy[:, j] for j, a in enumerate(self.possible_agents)}
+
+    def reset(self, seed: int | None = None, options: dict | None = None) -> tuple[dict, dict]:
+        obs, _ = self.venv.reset(seed=seed, options=options)
+        return {a: o.astype(np.float32) for a, o in self._split(obs).items()}, {a: {} for a in self.possible_agents}
+
+    def step(self, actions: dict[str, np.ndarray]) -> tuple[dict, dict, dict, dict, dict]:
+        flat = np.stack([actions[a] for a in self.possible_agents], axis=1).reshape(self.num_envs * self.n_agents, -1)
+        obs, rew, term, trunc, info = self.venv.step(flat)
+        next_obs = {a: o.astype(np.float32) for a, o in self._split(obs).items()}
+        terminal = {a: o.copy() for a, o in next_obs.items()}
+        for k, slot_info in enumerate(info):
+            if "terminal_observation" in slot_info:
+                b, j = divmod(k, self.n_agents)
+                terminal[self.possible_agents[j]][b] = slot_info["terminal_observation"]
+        infos = {a: {"terminal_observation": terminal[a]} for a in self.possible_agents}
+        rewards = {a: r.astype(np.float32) for a, r in self._split(rew).items()}
+        terms = {a: t.astype(bool) for a, t in self._split(term).items()}
+        truncs = {a: t.astype(bool) for a, t in self._split(trunc).items()}
+        return next_obs, rewards, terms, truncs, infos
+
+    def close(self) -> None:
+        self.venv.close()
+
+
+def _is_batched(env: Any) -> bool:
+    return hasattr(env, "num_envs") and hasattr(env, "possible_agents") and not isinstance(env, ParallelEnv)
+
+
+class MultiAgentVecEnv:
+    """Batched team view of a PettingZoo world, with actions normalized to [-1, 1].
+
+    :param env: an :func:`envs.make_vec` batch, a PettingZoo ``ParallelEnv`` with Box spaces, or a
+        callable returning a fresh ``ParallelEnv`` (needed for ``n_envs > 1`` copies).
+    :param n_envs: number of copies of a parallel env to run through SuperSuit (1 for a batch).
+
+    Every agent's action space, as learners see it, is ``Box(-1, 1, shape)``; :meth:`step` maps it
+    to the env's own bounds (``low + (a + 1) / 2 * (high - low)``), so an env acting in [0, 1] (mpe2)
+    and one acting in [-1, 1] look the same to the learners and to the replay buffers.
+    """
+
+    def __init__(self, env: ParallelEnv | BatchedParallelEnv | Callable[[], ParallelEnv], n_envs: int = 1) -> None:
+        if isinstance(env, MultiAgentVecEnv):
+            raise ValueError("env is already a MultiAgentVecEnv; pass it directly instead of wrapping it again.")
+        if n_envs < 1:
+            raise ValueError(f"n_envs must be >= 1, got {n_envs}.")
+        if _is_batched(env):
+            if n_envs != 1:
+                raise ValueError(f"env is already a batch of {env.num_envs} worlds; leave n_envs at 1, got {n_envs}.")
+            self.source: Any = env
+        else:
+            if callable(env) and not isinstance(env, ParallelEnv):
+                env = env()
+            if not isinstance(env, ParallelEnv):
+                raise ValueError(
+                    f"Expected a PettingZoo ParallelEnv, an envs.make_vec batch or a callable making a ParallelEnv, "
+                    f"got {type(env).__name__}. Convert an AEC env with pettingzoo.utils.conversions.aec_to_parallel."
+                )
+            self.source = _SingleParallelBatch(env) if n_envs == 1 else _SuperSuitBatch(env, n_envs)
+        self.agents: list[str] = list(self.source.possible_agents)
+        if not self.agents:
+            raise ValueError("The env has no agents.")
+        self.num_envs: int = int(self.source.num_envs)
+        self.metadata = getattr(self.source, "metadata", {})
+        self.observation_spaces = {a: _check_box(a, self.source.observation_space(a), "observation") for a in self.agents}
+        self.env_action_spaces = {a: _check_box(a, self.source.action_space(a), "action") for a in self.agents}
+        self.action_spaces = {
+            a: spaces.Box(-1.0, 1.0, shape=s.shape, dtype=np.float32) for a, s in self.env_action_spaces.items()
+        }
+        self.action_dims = [int(np.prod(self.action_spaces[a].shape)) for a in self.agents]
+        self._low = {a: s.low.astype(np.float32) for a, s in self.env_action_spaces.items()}
+        self._half_range = {a: ((s.high - s.low) / 2.0).astype(np.float32) for a, s in self.env_action_spaces.items()}
+
+    @property
+    def n_agents(self) -> int:
+        """Number of agents N."""
+        return len(self.agents)
+
+    def observation_space(self, agent: str) -> spaces.Box:
+        """Agent's observation space (the env's own)."""
+        return self.observation_spaces[agent]
+
+    def action_space(self, agent: str) -> spaces.Box:
+        """Agent's normalized action space, ``Box(-1, 1, shape)``."""
+        return self.action_spaces[agent]
+
+    def unscale_action(self, agent: str, action: np.ndarray) -> np.ndarray:
+        """Map a normalized action in [-1, 1] to the env's bounds for ``agent``."""
+        return self._low[agent] + (np.asarray(action, dtype=np.float32) + 1.0) * self._half_range[agent]
+
+    def scale_action(self, agent: str, action: np.ndarray) -> np.ndarray:
+        """Map an action in the env's bounds for ``agent`` to [-1, 1] (inverse of :meth:`unscale_action`)."""
+        return (np.asarray(action, dtype=np.float32) - self._low[agent]) / self._half_range[agent] - 1.0
+
+    def reset(self, seed: int | None = None) -> dict[str, np.ndarray]:
+        """Reset every world; return agent -> (B, obs_dim) float32 observations."""
+        obs, _ = self.source.reset(seed=seed)
+        return {a: np.asarray(obs[a], dtype=np.float32) for a in self.agents}
+
+    def _check_actions(self, actions: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        unknown = sorted(set(actions) - set(self.agents))
+        missing = [a for a in self.agents if a not in actions]
+        if unknown or missing:
+            raise ValueError(f"Actions must have exactly the keys {self.agents}; unknown {unknown}, missing {missing}.")
+        checked = {}
+        for agent in self.agents:
+            shape = (self.num_envs, *self.action_spaces[agent].shape)
+            act = np.asarray(actions[agent], dtype=np.float32)
+            if act.shape != shape:
+                raise ValueError(f"Action of {agent!r} has shape {act.shape}, expected {shape} (n_envs, *action_shape).")
+            if not np.all(np.isfinite(act)):
+                raise ValueError(f"Action of {agent!r} contains NaN or inf: {act}.")
+            if np.any(np.abs(act) > 1.0 + _ACTION_TOLERANCE):
+                raise ValueError(f"Action of {agent!r} leaves the normalized box [-1, 1]: {act}.")
+            checked[agent] = np.clip(act, -1.0, 1.0)
+        return checked
+
+    def step(self, actions: dict[str, np.ndarray]) -> TeamStep:
+        """Step every world with normalized actions (agent -> (B, d) in [-1, 1])."""
+        actions = self._check_actions(actions)
+        env_actions = {a: self.unscale_action(a, actions[a]) for a in self.agents}
+        obs, rewards, terms, truncs, infos = self.source.step(env_actions)
+        observations = {a: np.asarray(obs[a], dtype=np.float32) for a in self.agents}
+        next_observations = {
+            a: np.asarray(infos.get(a, {}).get("terminal_observation", observations[a]), dtype=np.float32)
+            for a in self.agents
+        }
+        term = np.stack([np.asarray(terms[a], dtype=bool) for a in self.agents], axis=1)
+        trunc = np.stack([np.asarray(truncs[a], dtype=bool) for a in self.agents], axis=1)
+        # A world ends for the whole team; a terminal state on any agent means no bootstrap.
+        terminated = term.any(axis=1)
+        truncated = trunc.any(axis=1) & ~terminated
+        first = infos.get(self.agents[0], {})
+        success = np.asarray(first.get("success", np.zeros(self.num_envs, dtype=bool)), dtype=bool).reshape(-1)
+        return TeamStep(
+            observations=observations,
+            next_observations=next_observations,
+            joint_action=np.concatenate([actions[a].reshape(self.num_envs, -1) for a in self.agents], axis=1),
+            joint_reward=np.stack([np.asarray(rewards[a], dtype=np.float32) for a in self.agents], axis=1),
+            terminated=terminated,
+            truncated=truncated,
+            success=success,
+            infos=infos,
+        )
+
+    def render(self) -> Any:
+        """Render the first world (the source env's ``render``)."""
+        src = self.source
+        if hasattr(src, "env"):
+            return src.env.render()
+        return src.render()
+
+    def close(self) -> None:
+        """Close the source env."""
+        if hasattr(self.source, "close"):
+            self.source.close()
+
+
+def as_team_env(env: Any, n_envs: int = 1) -> MultiAgentVecEnv:
+    """Return ``env`` as a :class:`MultiAgentVecEnv` (unchanged if it already is one)."""
+    if isinstance(env, MultiAgentVecEnv):
+        if n_envs != 1:
+            raise ValueError("n_envs applies only when wrapping a ParallelEnv; the MultiAgentVecEnv is already built.")
+        return env
+    return MultiAgentVecEnv(env, n_envs=n_envs)
