@@ -2,95 +2,56 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-from typing import Any, ClassVar
+from typing import ClassVar
 
 import numpy as np
 import torch as th
 from stable_baselines3 import TD3
 from stable_baselines3.common.policies import BasePolicy
+from stable_baselines3.common.type_aliases import ReplayBufferSamples
 from stable_baselines3.common.utils import polyak_update
 from torch.nn import functional as F
 
 from sb3_br.br_td3.policies import BRTD3Policy
-from sb3_br.common.br_policy import BR_MODES, COST_ESTIMATES, cost_estimate
-from sb3_br.common.buffers import JointReplayBuffer
-from sb3_br.common.learner import store_joint_transition
-from sb3_br.common.team import TeamAlgorithm
+from sb3_br.common.br_learner import BRLearnerMixin, BRTeam
+from sb3_br.common.br_policy import cost_estimate
 
 
-class BRTD3Learner(TD3):
+class BRTD3Learner(BRLearnerMixin, TD3):
     """One agent's br-TD3 learner: an SB3 ``TD3`` whose policy adds the native cost critic and
     the best-response networks, and whose buffer ``D_i`` holds ``(s_i, a, r, done, timeout, s_i')``.
 
-    :param action_dims: action size of every agent, agent order
-    :param agent_index: this agent's index i
-    :param br_mode: ``"dyadic"`` (N-1 networks, Eq. 18) or ``"nature"`` (one network, Eq. 17)
-    :param cost_estimate: ``"max"`` (``max(mean r - r_i, 0)``, default) or ``"paper_min"`` (Eq. 14 as printed)
-    Other parameters are TD3's.
+    Extra parameters (``action_dims``, ``agent_index``, ``br_mode``, ``cost_estimate``): see
+    :class:`~sb3_br.common.br_learner.BRLearnerMixin`; the others are TD3's.
     """
 
     policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"MlpPolicy": BRTD3Policy}
     policy: BRTD3Policy
 
-    def __init__(
-        self,
-        policy: str | type[BRTD3Policy],
-        env: Any,
-        *args: Any,
-        action_dims: Sequence[int] = (),
-        agent_index: int = 0,
-        br_mode: str = "dyadic",
-        cost_estimate: str = "max",
-        _init_setup_model: bool = True,
-        **kwargs: Any,
-    ) -> None:
-        if br_mode not in BR_MODES:
-            raise ValueError(f"br_mode must be one of {BR_MODES}, got {br_mode!r}.")
-        if cost_estimate not in COST_ESTIMATES:
-            raise ValueError(f"cost_estimate must be one of {COST_ESTIMATES}, got {cost_estimate!r}.")
-        if kwargs.get("n_steps", 1) != 1:
-            raise ValueError("br-TD3 uses one-step targets (Eqs. 15-16); n_steps must be 1.")
-        super().__init__(policy, env, *args, _init_setup_model=False, **kwargs)
-        self.action_dims = [int(d) for d in action_dims]
-        self.agent_index = int(agent_index)
-        self.br_mode = br_mode
-        self.cost_estimate = cost_estimate
-        if _init_setup_model:
-            self._setup_model()
-
-    def _setup_model(self) -> None:
-        if len(self.action_dims) < 2:
-            raise ValueError(f"br-TD3 needs a team of at least 2 agents, got action_dims={self.action_dims}.")
-        layout = {"action_dims": self.action_dims, "agent_index": self.agent_index}
-        self.replay_buffer_class = JointReplayBuffer
-        self.replay_buffer_kwargs = {**self.replay_buffer_kwargs, **layout}
-        self.policy_kwargs = {**self.policy_kwargs, **layout, "br_mode": self.br_mode}
-        super()._setup_model()
-
-    def _create_aliases(self) -> None:
-        super()._create_aliases()
-        self.native_critic = self.policy.native_critic
-        self.native_critic_target = self.policy.native_critic_target
-        self.br = self.policy.br
-        self.br_target = self.policy.br_target
-
-    def store_team_transition(
-        self,
-        obs: np.ndarray,
-        next_obs: np.ndarray,
-        joint_action: np.ndarray,
-        joint_reward: np.ndarray,
-        terminated: np.ndarray,
-        truncated: np.ndarray,
-    ) -> None:
-        """Store ``(s_i, a, r, done, timeout, s_i')``: own observations, joint action and reward."""
-        store_joint_transition(self, obs, next_obs, joint_action, joint_reward, terminated, truncated)
+    @th.no_grad()
+    def compute_targets(self, data: ReplayBufferSamples) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
+        """SPEC §2 steps 2-5: targets ``(y_int, y_nat)`` of the task and native critics and the cost ``ĉ_i``, (batch, 1) each."""
+        policy = self.policy
+        i = self.agent_index
+        cost = cost_estimate(data.rewards, i, self.cost_estimate)  # 2. Eq. 14 (GetCost)
+        reward = data.rewards[:, i : i + 1]
+        next_obs, not_done = data.next_observations, 1 - data.dones
+        # 3. Next actions from the targets: own with clipped target-policy noise, others from π_br†.
+        noise = th.randn_like(policy.own_action(data.actions)) * self.target_policy_noise
+        noise = noise.clamp(-self.target_noise_clip, self.target_noise_clip)
+        next_own = (self.actor_target(next_obs) + noise).clamp(-1, 1)
+        next_others = self.br_target(next_obs, next_own)
+        # 4. Native target, Eq. 15: a cost is minimized, so the pessimistic twin is the max.
+        next_cost = th.cat(self.native_critic_target(next_obs, next_own), dim=1).max(dim=1, keepdim=True)[0]
+        y_nat = cost + not_done * self.gamma * next_cost
+        # 5. Task target, Eq. 16: min of the twins on the anticipated joint action.
+        next_q = th.cat(self.critic_target(next_obs, policy.joint_action(next_own, next_others)), dim=1)
+        y_int = reward + not_done * self.gamma * next_q.min(dim=1, keepdim=True)[0]
+        return y_int, y_nat, cost
 
     def train(self, gradient_steps: int, batch_size: int = 100) -> None:
         """br-TD3 update, SPEC §2 steps 1-6, ``gradient_steps`` times."""
         policy = self.policy
-        i = self.agent_index
         self.policy.set_training_mode(True)
         self._update_learning_rate(
             [self.actor.optimizer, self.critic.optimizer, self.native_critic.optimizer, self.br.optimizer]
@@ -100,25 +61,10 @@ class BRTD3Learner(TD3):
             self._n_updates += 1
             # 1. A batch of (s_i, a, r, d, s_i') from D_i: a and r are joint.
             data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)  # type: ignore[union-attr]
-            obs, next_obs, dones = data.observations, data.next_observations, data.dones
+            obs = data.observations
             own_action = policy.own_action(data.actions)
-            # 2. Cost estimate, Eq. 14 (GetCost).
-            cost = cost_estimate(data.rewards, i, self.cost_estimate)
-            reward = data.rewards[:, i : i + 1]
-
-            with th.no_grad():
-                # 3. Next actions from the targets: own with clipped target-policy noise, others from π_br†.
-                noise = own_action.clone().normal_(0, self.target_policy_noise)
-                noise = noise.clamp(-self.target_noise_clip, self.target_noise_clip)
-                next_own = (self.actor_target(next_obs) + noise).clamp(-1, 1)
-                next_others = self.br_target(next_obs, next_own)
-                # 4. Native target, Eq. 15: a cost is minimized, so the pessimistic twin is the max.
-                next_cost = th.cat(self.native_critic_target(next_obs, next_own), dim=1).max(dim=1, keepdim=True)[0]
-                y_nat = cost + (1 - dones) * self.gamma * next_cost
-                # 5. Task target, Eq. 16: min of the twins on the anticipated joint action.
-                next_joint = policy.joint_action(next_own, next_others)
-                next_q = th.cat(self.critic_target(next_obs, next_joint), dim=1).min(dim=1, keepdim=True)[0]
-                y_int = reward + (1 - dones) * self.gamma * next_q
+            # 2.-5. Cost estimate (Eq. 14) and the two critics' targets (Eqs. 15, 16).
+            y_int, y_nat, cost = self.compute_targets(data)
 
             # 4./5. Regress both twins of each critic; the task critic on the stored joint action.
             critic_loss = sum(F.mse_loss(q, y_int) for q in self.critic(obs, data.actions))
@@ -164,15 +110,8 @@ class BRTD3Learner(TD3):
             if losses[key]:
                 self.logger.record(f"train/{name}", float(np.mean(losses[key])))
 
-    def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "native_critic", "native_critic_target", "br", "br_target"]
 
-    def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
-        state_dicts, tensors = super()._get_torch_save_params()
-        return [*state_dicts, "native_critic.optimizer", "br.optimizer"], tensors
-
-
-class BRTD3(TeamAlgorithm):
+class BRTD3(BRTeam):
     """br-TD3 team: one :class:`BRTD3Learner` per agent, trained decentralized in lockstep.
 
     >>> model = BRTD3("MlpPolicy", env, br_mode="dyadic", seed=0)
@@ -184,18 +123,3 @@ class BRTD3(TeamAlgorithm):
     """
 
     learner_class = BRTD3Learner
-
-    def __init__(
-        self, policy: str | type, env: Any, br_mode: str = "dyadic", cost_estimate: str = "max", **kwargs: Any
-    ) -> None:
-        self.br_mode = br_mode
-        self.cost_estimate = cost_estimate
-        super().__init__(policy, env, **kwargs)
-
-    def _learner_specific_kwargs(self, agent_index: int) -> dict[str, Any]:
-        return {
-            "action_dims": self.action_dims,
-            "agent_index": agent_index,
-            "br_mode": self.br_mode,
-            "cost_estimate": self.cost_estimate,
-        }

@@ -81,10 +81,40 @@ class BRPolicyMixin:
     optimizer_kwargs: dict[str, Any]
     device: th.device
 
+    def __init__(
+        self,
+        observation_space: spaces.Space,
+        action_space: spaces.Box,
+        lr_schedule: Schedule,
+        net_arch: list[int] | dict[str, list[int]] | None = None,
+        *args: Any,
+        action_dims: Sequence[int] | None = None,
+        agent_index: int = 0,
+        br_mode: str = "dyadic",
+        br_net_arch: Sequence[int] | None = None,
+        **kwargs: Any,
+    ) -> None:
+        # The layout is set before the host's __init__, which builds the networks and needs it.
+        self._init_br_layout(action_dims, agent_index, br_mode, br_net_arch)
+        net_arch = list(DEFAULT_NET_ARCH) if net_arch is None else net_arch
+        super().__init__(observation_space, action_space, lr_schedule, net_arch, *args, **kwargs)  # type: ignore[call-arg]
+
+    def _build(self, lr_schedule: Schedule) -> None:
+        super()._build(lr_schedule)  # type: ignore[misc]
+        self._build_br(lr_schedule)
+
+    def _get_constructor_parameters(self) -> dict[str, Any]:
+        return {**super()._get_constructor_parameters(), **self._br_constructor_parameters()}  # type: ignore[misc]
+
+    def set_training_mode(self, mode: bool) -> None:
+        """Train/eval mode of every network that learns (targets stay in eval)."""
+        super().set_training_mode(mode)  # type: ignore[misc]
+        self.native_critic.set_training_mode(mode)
+        self.br.train(mode)
+
     def _init_br_layout(
         self, action_dims: Sequence[int] | None, agent_index: int, br_mode: str, br_net_arch: Sequence[int] | None
     ) -> None:
-        # Called before the host's __init__, which builds the networks and needs the layout.
         if action_dims is None:
             raise ValueError("A br-AC policy needs action_dims (every agent's action size, agent order).")
         self.action_dims = [int(d) for d in action_dims]
@@ -159,10 +189,6 @@ class BRPolicyMixin:
             "br_mode": self.br_mode,
             "br_net_arch": self.br_net_arch,
         }
-
-    def _set_br_training_mode(self, mode: bool) -> None:
-        self.native_critic.set_training_mode(mode)
-        self.br.train(mode)
 
 
 def cost_estimate(rewards: th.Tensor, agent_index: int, mode: str = "max") -> th.Tensor:

@@ -20,37 +20,38 @@ class AgentSpaceEnv(VecEnv):
     """
 
     def __init__(self, observation_space: spaces.Space, action_space: spaces.Space, num_envs: int, agent: str) -> None:
-        self.render_mode = None  # set before VecEnv's init, which warns when it is missing
-        super().__init__(num_envs, observation_space, action_space)
         self.agent = agent
+        super().__init__(num_envs, observation_space, action_space)
 
     def _driven_by_team(self) -> RuntimeError:
         return RuntimeError(
             f"The learner of {self.agent!r} is driven by its team: call the team's learn(), not the agent's."
         )
 
-    def reset(self) -> Any:  # noqa: D102
+    def reset(self) -> Any:
         raise self._driven_by_team()
 
-    def step_async(self, actions: np.ndarray) -> None:  # noqa: D102
+    def step_async(self, actions: np.ndarray) -> None:
         raise self._driven_by_team()
 
-    def step_wait(self) -> Any:  # noqa: D102
+    def step_wait(self) -> Any:
         raise self._driven_by_team()
 
-    def close(self) -> None:  # noqa: D102
+    def close(self) -> None:
         pass
 
-    def get_attr(self, attr_name: str, indices: Any = None) -> list[Any]:  # noqa: D102
+    def get_attr(self, attr_name: str, indices: Any = None) -> list[Any]:
+        if attr_name == "render_mode":  # asked by VecEnv's own __init__
+            return [None] * self.num_envs
         raise self._driven_by_team()
 
-    def set_attr(self, attr_name: str, value: Any, indices: Any = None) -> None:  # noqa: D102
+    def set_attr(self, attr_name: str, value: Any, indices: Any = None) -> None:
         raise self._driven_by_team()
 
-    def env_method(self, method_name: str, *method_args: Any, indices: Any = None, **method_kwargs: Any) -> list[Any]:  # noqa: D102
+    def env_method(self, method_name: str, *method_args: Any, indices: Any = None, **method_kwargs: Any) -> list[Any]:
         raise self._driven_by_team()
 
-    def env_is_wrapped(self, wrapper_class: type, indices: Any = None) -> list[bool]:  # noqa: D102
+    def env_is_wrapped(self, wrapper_class: type, indices: Any = None) -> list[bool]:
         return [False] * self.num_envs
 
 

@@ -1,0 +1,135 @@
+"""Greedy evaluation of a team, and the random team every result is measured against."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+
+from sb3_br.common.vec_env import MultiAgentVecEnv, as_team_env
+
+
+class TeamPolicy(Protocol):
+    """Anything with a team ``predict``: dict of observations -> (dict of actions in env bounds, state)."""
+
+    def predict(
+        self, observation: dict[str, np.ndarray], state: Any = None, episode_start: Any = None,
+        deterministic: bool = False,
+    ) -> tuple[dict[str, np.ndarray], Any]: ...
+
+
+class RandomTeam:
+    """Uniformly random actions in each agent's action bounds, from a seeded generator.
+
+    :param env: the env (or :class:`MultiAgentVecEnv`) whose agents and bounds to use
+    :param seed: seed of the generator
+    """
+
+    def __init__(self, env: Any, seed: int | None = None) -> None:
+        team_env = env if isinstance(env, MultiAgentVecEnv) else None
+        if team_env is None:
+            team_env = as_team_env(env)
+        self.agent_names = list(team_env.agents)
+        self.env_action_spaces = dict(team_env.env_action_spaces)
+        self.rng = np.random.default_rng(seed)
+
+    def predict(
+        self, observation: dict[str, np.ndarray], state: Any = None, episode_start: Any = None,
+        deterministic: bool = False,
+    ) -> tuple[dict[str, np.ndarray], None]:
+        """Random actions shaped like the observations' batch."""
+        actions = {}
+        for name in self.agent_names:
+            space = self.env_action_spaces[name]
+            obs = np.asarray(observation[name])
+            batch = obs.shape[:-1]
+            actions[name] = self.rng.uniform(space.low, space.high, size=(*batch, *space.shape)).astype(space.dtype)
+        return actions, None
+
+
+@dataclass
+class TeamEvaluation:
+    """Results of :func:`evaluate_team` over ``n`` episodes.
+
+    :param episode_rewards: (n, N) summed reward of each agent per episode
+    :param episode_lengths: (n,) steps per episode
+    :param successes: (n,) whether the episode ended in success
+    """
+
+    episode_rewards: np.ndarray
+    episode_lengths: np.ndarray
+    successes: np.ndarray
+    agents: list[str] = field(default_factory=list)
+
+    @property
+    def success_rate(self) -> float:
+        """Fraction of successful episodes."""
+        return float(np.mean(self.successes)) if len(self.successes) else 0.0
+
+    @property
+    def mean_reward(self) -> float:
+        """Team mean episode reward (mean over agents, then episodes)."""
+        return float(self.episode_rewards.mean()) if self.episode_rewards.size else 0.0
+
+    @property
+    def reward_per_step(self) -> np.ndarray:
+        """(N,) mean reward per step of each agent, over all evaluated steps (Table 1's r(i))."""
+        return self.episode_rewards.sum(axis=0) / max(int(self.episode_lengths.sum()), 1)
+
+    def summary(self) -> str:
+        """One line: success rate, mean episode reward, mean reward per step, mean length."""
+        return (
+            f"success {self.success_rate:.0%} | episode reward {self.mean_reward:.2f} | "
+            f"reward/step {self.reward_per_step.mean():.3f} | length {self.episode_lengths.mean():.1f}"
+        )
+
+
+def evaluate_team(
+    model: TeamPolicy,
+    env: Any,
+    n_eval_episodes: int = 10,
+    deterministic: bool = True,
+    seed: int | None = None,
+) -> TeamEvaluation:
+    """Play ``n_eval_episodes`` episodes and collect per-agent returns, lengths and successes.
+
+    Like SB3's ``evaluate_policy``, with B worlds each world plays its share of the episodes
+    (so the count is exact and does not favour short episodes).
+
+    :param model: a team (or :class:`RandomTeam`), acting from each agent's own observation
+    :param env: env or :class:`MultiAgentVecEnv` to play in (kept separate from training's)
+    :param deterministic: greedy actions
+    :param seed: reset seed of the evaluation env
+    """
+    team_env = as_team_env(env)
+    n_envs = team_env.num_envs
+    targets = np.array([(n_eval_episodes + b) // n_envs for b in range(n_envs)])
+    counts = np.zeros(n_envs, dtype=int)
+    ep_rewards = np.zeros((n_envs, team_env.n_agents))
+    ep_lengths = np.zeros(n_envs, dtype=int)
+    rewards, lengths, successes = [], [], []
+    obs = team_env.reset(seed=seed)
+    while (counts < targets).any():
+        normalized_actions = {}
+        actions, _ = model.predict(obs, deterministic=deterministic)
+        for name in team_env.agents:
+            normalized_actions[name] = np.clip(team_env.scale_action(name, actions[name]), -1.0, 1.0)
+        step = team_env.step(normalized_actions)
+        ep_rewards += step.joint_reward
+        ep_lengths += 1
+        for b in np.flatnonzero(step.dones):
+            if counts[b] < targets[b]:
+                rewards.append(ep_rewards[b].copy())
+                lengths.append(int(ep_lengths[b]))
+                successes.append(bool(step.success[b]))
+                counts[b] += 1
+            ep_rewards[b] = 0.0
+            ep_lengths[b] = 0
+        obs = step.observations
+    return TeamEvaluation(
+        episode_rewards=np.asarray(rewards, dtype=np.float64).reshape(-1, team_env.n_agents),
+        episode_lengths=np.asarray(lengths, dtype=np.int64),
+        successes=np.asarray(successes, dtype=bool),
+        agents=list(team_env.agents),
+    )
