@@ -178,6 +178,11 @@ class TeamAlgorithm:
         for name, learner in self.agents.items():
             learner.set_logger(PrefixedLogger(logger, name))
 
+    @property
+    def replay_buffer(self) -> dict[str, Any] | None:
+        """Every agent's replay buffer, agent -> buffer (``None`` before the learners exist)."""
+        return {name: learner.replay_buffer for name, learner in self.agents.items()} or None
+
     def get_env(self) -> MultiAgentVecEnv | None:
         """The team's multi-agent vec env."""
         return self.env

@@ -1,0 +1,44 @@
+"""Env factories and small checks shared by the team tests."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import torch as th
+
+import envs
+
+TINY = {"learning_starts": 20, "batch_size": 16, "buffer_size": 2_000, "train_freq": 4, "gradient_steps": 1}
+EASY_ENV = {"n_agents": 2, "static_goals": True, "max_cycles": 25}
+
+
+def make_env(kind: str, n_agents: int = 2) -> Any:
+    """A small env of each kind a team accepts: 'single', 'batched' (make_vec, 4 worlds), 'mpe2'."""
+    if kind == "single":
+        return envs.cooperative_collection_v0.parallel_env(n_agents=n_agents, max_cycles=25)
+    if kind == "batched":
+        return envs.make_vec("CooperativeCollection-v0", 4, n_agents=n_agents, max_cycles=25)
+    if kind == "mpe2":
+        from mpe2 import simple_spread_v3
+
+        return simple_spread_v3.parallel_env(N=n_agents, continuous_actions=True, max_cycles=25)
+    raise ValueError(kind)
+
+
+def first_obs(env: Any, seed: int = 0) -> dict[str, np.ndarray]:
+    """Observations to predict on: a dict agent -> array from a fresh reset."""
+    obs, _ = env.reset(seed=seed)
+    return obs
+
+
+def parameters_of(team: Any, agent: str) -> dict[str, th.Tensor]:
+    """All policy parameters of one agent, cloned."""
+    return {k: v.detach().clone() for k, v in team.agents[agent].policy.state_dict().items()}
+
+
+def assert_same_parameters(a: dict[str, th.Tensor], b: dict[str, th.Tensor]) -> None:
+    """Bit-identical parameter dicts."""
+    assert a.keys() == b.keys()
+    for k in a:
+        assert th.equal(a[k], b[k]), f"parameter {k} differs"
