@@ -4,7 +4,8 @@
 
 A joint step is one step of one world (all N = 3 agents act); a batched call of B worlds counts B.
 Each row times random actions in [-1, 1] (mpe2: [0, 1], its continuous action space), episode
-resets included, and reports the median of ``--repeats`` timed windows.
+resets included (mpe2 at its default max_cycles = 25, ours at 200), and reports the median of
+``--repeats`` timed windows.
 """
 
 from __future__ import annotations
@@ -89,7 +90,9 @@ def main() -> None:
     rng = np.random.default_rng(0)
     rows: list[tuple[str, float]] = []
     try:
-        rows.append(("mpe2 simple_spread_v3 (N=3, continuous)", measure(_mpe2_stepper(rng), args.seconds, args.repeats)))
+        rows.append(
+            ("mpe2 simple_spread_v3 (N=3, continuous)", measure(_mpe2_stepper(rng), args.seconds, args.repeats))
+        )
     except ImportError:
         print("mpe2 is not installed: its row is skipped (pip install mpe2)")
     rows.append(("envs parallel_env (N=3)", measure(_single_stepper(rng), args.seconds, args.repeats)))

@@ -61,7 +61,8 @@ class ParticleEnvBase:
             a: spaces.Box(-np.inf, np.inf, shape=(dim,), dtype=np.float32) for a in self.possible_agents
         }
         self._action_spaces = {a: spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32) for a in self.possible_agents}
-        self._actions = np.zeros((num_worlds, self.world.config.n_agents, 2))
+        # Actions are gathered world-last (2, N, B), the core's layout, through a (B, N, 2) view.
+        self._action_buffer = np.zeros((2, self.world.config.n_agents, num_worlds))
 
     @property
     def max_cycles(self) -> int:
@@ -108,7 +109,7 @@ class ParticleEnvBase:
             missing = [a for a in self.possible_agents if a not in actions]
             what = f"unknown agent(s) {unknown}" if unknown else f"missing action for {missing}"
             raise ValueError(f"{what}; expected exactly the keys {self.possible_agents}")
-        out = self._actions
+        out = self._action_buffer.transpose(2, 1, 0)  # (B, N, 2) view, made here (see ParticleWorld.pos)
         for i, agent in enumerate(self.possible_agents):
             try:
                 arr = np.asarray(actions[agent], dtype=np.float64)
@@ -117,19 +118,31 @@ class ParticleEnvBase:
             if arr.shape != shape:
                 raise ValueError(f"action of {agent} must have shape {shape}, got {arr.shape}")
             out[:, i, :] = arr.reshape(-1, 2)
-        if not np.isfinite(out).all():
-            bad = [a for i, a in enumerate(self.possible_agents) if not np.isfinite(out[:, i]).all()]
-            raise ValueError(f"action of {bad[0]} contains NaN or inf: {np.asarray(actions[bad[0]]).tolist()}")
-        worst = np.abs(out).max()
-        if worst > 1.0:
-            if worst > 1.0 + ACTION_TOLERANCE:
-                i = int(np.abs(out).max(axis=(0, 2)).argmax())
-                agent = self.possible_agents[i]
+        finite = np.isfinite(out).all(axis=2)  # (B, N)
+        if not finite.all():
+            i = int(np.flatnonzero(~finite.all(axis=0))[0])
+            raise ValueError(
+                f"action of {self.possible_agents[i]} contains NaN or inf{self._where(~finite[:, i])}; "
+                f"expected finite values in [-1, 1]"
+            )
+        size = np.abs(out).max(axis=2)  # (B, N)
+        if size.max() > 1.0:
+            outside = size > 1.0 + ACTION_TOLERANCE
+            if outside.any():
+                i = int(np.flatnonzero(outside.any(axis=0))[0])
                 raise ValueError(
-                    f"action of {agent} is outside the action space [-1, 1]: max |a| = {np.abs(out[:, i]).max():.6g}"
+                    f"action of {self.possible_agents[i]} is outside the action space [-1, 1]"
+                    f"{self._where(outside[:, i])}: max |a| = {size[:, i].max():.6g}"
                 )
             np.clip(out, -1.0, 1.0, out=out)
         return out
+
+    def _where(self, rows: np.ndarray) -> str:
+        """`` in world(s) [..]`` for a batch of more than one world, else nothing."""
+        if rows.size == 1:
+            return ""
+        worlds = np.flatnonzero(rows)
+        return f" in world(s) {worlds[:10].tolist()}{' …' if worlds.size > 10 else ''}"
 
     def _frame(self, index: int) -> np.ndarray:
         w = self.world

@@ -40,7 +40,8 @@ import numpy as np
 TASKS: tuple[str, ...] = ("collection", "navigation")
 FORCE_SCALINGS: tuple[str, ...] = ("paper", "dt")
 # Spawn key of the generator that draws static goals: a stream apart from the per-world streams,
-# so that agent starts of world b do not depend on whether goals are static.
+# so that the first agent starts of world b do not depend on whether goals are static, and every
+# world of a batch shares one layout drawn from the batch's seed.
 _STATIC_GOALS_KEY = 0x60A15
 # Pairs are pushed apart to this multiple of the diameter, so that rounding never leaves a
 # resolved pair a hair's breadth inside the collision distance.
@@ -144,8 +145,11 @@ def obs_layout(n_agents: int, observe_visited: bool) -> dict[str, slice]:
 class ParticleWorld:
     """``num_worlds`` particle worlds of one task, stepped together with numpy broadcasting.
 
-    State arrays (float64, world index first): ``pos`` and ``vel`` (B, N, 2), ``goals`` (B, N, 2),
-    ``visited`` (B, N) bool, ``steps`` (B,) int. ``task`` is ``"collection"`` or ``"navigation"``.
+    Public state views (float64, world index first; writing into them writes the state):
+    ``pos`` and ``vel`` (B, N, 2), ``goals`` (B, N, 2), ``visited`` (B, N) bool; ``steps`` (B,).
+    Internally the world index is the **last** axis (``_p`` is (2, N, B): x/y, agent, world), so that
+    every elementwise operation runs over long contiguous rows of B numbers rather than over pairs of
+    coordinates; that is most of the speed of a batched step.
     """
 
     def __init__(self, config: WorldConfig, task: str, num_worlds: int = 1) -> None:
@@ -155,10 +159,10 @@ class ParticleWorld:
         self.task = task
         self.num_worlds = _positive_int("num_worlds", num_worlds)
         b, n = self.num_worlds, config.n_agents
-        self.pos = np.zeros((b, n, 2))
-        self.vel = np.zeros((b, n, 2))
-        self.goals = np.zeros((b, n, 2))
-        self.visited = np.zeros((b, n), dtype=bool)
+        self._p = np.zeros((2, n, b))
+        self._v = np.zeros((2, n, b))
+        self._g = np.zeros((2, n, b))
+        self._visited = np.zeros((n, b), dtype=bool)
         self.steps = np.zeros(b, dtype=np.int64)
         self.layout = obs_layout(n, config.observe_visited)
         self.obs_dim = self.layout["y_-i"].stop
@@ -169,10 +173,31 @@ class ParticleWorld:
         # others[i] = agents j != i in agent order, the rows of y_-i.
         self._others = np.array([[j for j in range(n) if j != i] for i in range(n)], dtype=np.intp).reshape(n, n - 1)
         self._rows = np.arange(n)[:, None]
-        self._eye = np.eye(n, dtype=bool)
+        self._diag = (np.arange(n), np.arange(n))
         # Normal used for exactly coincident centres: +x from lower to higher index (antisymmetric).
-        self._tie_sign = np.where(np.arange(n)[None, :] > np.arange(n)[:, None], 1.0, -1.0)
-        self._force_gain = (config.dt if config.force_scaling == "dt" else 1.0) / config.mass
+        self._tie_sign = np.where(np.arange(n)[None, :] > np.arange(n)[:, None], 1.0, -1.0)[:, :, None]
+
+    # Views made on each access, never stored: a stored view would become an independent copy
+    # under pickle or deepcopy and silently stop writing the state.
+    @property
+    def pos(self) -> np.ndarray:
+        """Positions (B, N, 2), a writable view of the state."""
+        return self._p.transpose(2, 1, 0)
+
+    @property
+    def vel(self) -> np.ndarray:
+        """Velocities (B, N, 2), a writable view of the state."""
+        return self._v.transpose(2, 1, 0)
+
+    @property
+    def goals(self) -> np.ndarray:
+        """Goal (landmark) positions (B, N, 2), a writable view of the state."""
+        return self._g.transpose(2, 1, 0)
+
+    @property
+    def visited(self) -> np.ndarray:
+        """Visited (collection) or covered (navigation) flags (B, N), a writable view of the state."""
+        return self._visited.T
 
     # ------------------------------------------------------------------ seeding and resets
     @property
@@ -224,9 +249,9 @@ class ParticleWorld:
             if static is None:
                 self.goals[b] = rng.uniform(-a, a, size=(n, 2))
         if static is not None:
-            self.goals[idx] = static
-        self.vel[idx] = 0.0
-        self.visited[idx] = False
+            self._g[:, :, idx] = static.T[:, :, None]
+        self._v[:, :, idx] = 0.0
+        self._visited[:, idx] = False
         self.steps[idx] = 0
 
     def set_state(
@@ -266,40 +291,43 @@ class ParticleWorld:
     def step(self, actions: np.ndarray) -> dict[str, np.ndarray]:
         """Advance every world by one step with forces ``actions`` (B, N, 2), already validated.
 
-        Returns ``rewards`` (B, N) float32, ``terminated`` and ``truncated`` (B,) bool,
-        ``success`` (B,) bool, ``n_visited`` (B,) int64, ``collisions`` (B, N) int64.
+        Returns agent-major ``rewards`` (N, B) float32 and ``collisions`` (N, B) int64, and per
+        world ``terminated``, ``truncated``, ``success`` (B,) bool and ``n_visited`` (B,) int64.
         Finished worlds are not reset here; the caller decides when.
         """
         cfg = self.config
-        pos, vel = self.pos, self.vel
-        pos += cfg.dt * vel  # old velocity: p' = p + dt·v
-        vel *= cfg.damping
-        vel += self._force_gain * actions
-        self._limit_speed(vel)
+        p, v = self._p, self._v
+        p += cfg.dt * v  # old velocity: p' = p + dt·v
+        v *= cfg.damping
+        gain = (cfg.dt if cfg.force_scaling == "dt" else 1.0) / cfg.mass
+        v += gain * actions.transpose(2, 1, 0)
+        self._limit_speed(v)
 
-        # Collisions on the new positions. diff[b, i, j] = p_j - p_i.
-        diff = pos[:, None, :, :] - pos[:, :, None, :]
-        dist2 = np.einsum("bijk,bijk->bij", diff, diff)
-        hits = dist2 < cfg.agent_diameter**2
-        hits[:, self._eye] = False
-        collisions = hits.sum(axis=2)
-        hit_worlds = np.flatnonzero(collisions.any(axis=1))
+        # Collisions on the new positions. dx[i, j] = x_j - x_i, (N, N, B).
+        dx = p[0][None, :, :] - p[0][:, None, :]
+        dy = p[1][None, :, :] - p[1][:, None, :]
+        dist2 = dx * dx + dy * dy
+        hits = dist2 < cfg.agent_diameter * cfg.agent_diameter
+        hits[self._diag] = False
+        collisions = hits.sum(axis=1)  # (N, B): agents each agent collides with
+        hit_worlds = np.flatnonzero(hits.any(axis=(0, 1)))
         if hit_worlds.size:  # rare: only the touched worlds pay for the response
-            self._resolve_collisions(hit_worlds, diff[hit_worlds], dist2[hit_worlds], hits[hit_worlds])
+            w = hit_worlds
+            self._resolve_collisions(w, dx[:, :, w], dy[:, :, w], dist2[:, :, w], hits[:, :, w])
 
         # Goals / landmarks on the final positions; squared distances make "<= ζ" exact.
-        gdiff = self.goals[:, None, :, :] - pos[:, :, None, :]  # (B, agent, goal, 2) = g_k - p_i
-        near = np.einsum("bikc,bikc->bik", gdiff, gdiff) <= cfg.goal_radius**2
-        covered = near.any(axis=1)
+        gx = self._g[0][None, :, :] - p[0][:, None, :]  # (agent, goal, B) = g_k - p_i
+        gy = self._g[1][None, :, :] - p[1][:, None, :]
+        covered = (gx * gx + gy * gy <= cfg.goal_radius * cfg.goal_radius).any(axis=0)  # (goal, B)
         if self.task == "collection":
-            self.visited |= covered
+            self._visited |= covered
         else:
-            self.visited[:] = covered
-        n_visited = self.visited.sum(axis=1)
+            self._visited[:] = covered
+        n_visited = self._visited.sum(axis=0)
         self.steps += 1
         terminated = n_visited == cfg.n_agents
         truncated = (self.steps >= cfg.max_cycles) & ~terminated
-        rewards = (n_visited - cfg.n_agents)[:, None] - cfg.collision_cost * collisions
+        rewards = (n_visited - cfg.n_agents)[None, :] - cfg.collision_cost * collisions
         return {
             "rewards": rewards.astype(np.float32),
             "terminated": terminated,
@@ -309,33 +337,38 @@ class ParticleWorld:
             "collisions": collisions,
         }
 
-    def _limit_speed(self, vel: np.ndarray) -> None:
-        """Rescale in place every velocity faster than ``max_speed`` to exactly ``max_speed``."""
-        speed2 = np.einsum("...k,...k->...", vel, vel)
+    def _limit_speed(self, v: np.ndarray) -> None:
+        """Rescale in place every velocity in ``v`` (2, ...) faster than ``max_speed`` to exactly ``max_speed``."""
         vmax = self.config.max_speed
-        fast = speed2 > vmax * vmax
-        if fast.any():
-            vel[fast] *= (vmax / np.sqrt(speed2[fast]))[:, None]
+        if vmax == np.inf:
+            return
+        # Branch-free: the factor is vmax / max(‖v‖, vmax), exactly 1.0 for the slow ones
+        # (sqrt(vmax²) == vmax and vmax / vmax == 1 in IEEE arithmetic).
+        v *= vmax / np.sqrt(np.maximum(v[0] * v[0] + v[1] * v[1], vmax * vmax))
 
-    def _resolve_collisions(self, w: np.ndarray, diff: np.ndarray, dist2: np.ndarray, hits: np.ndarray) -> None:
+    def _resolve_collisions(
+        self, w: np.ndarray, dx: np.ndarray, dy: np.ndarray, dist2: np.ndarray, hits: np.ndarray
+    ) -> None:
         """Elastic response and separation for the colliding pairs of worlds ``w`` (see module doc)."""
         dist = np.sqrt(dist2)
         safe = np.where(dist > 0.0, dist, 1.0)
-        normal = diff / safe[..., None]  # unit vector from i to j
+        nx, ny = dx / safe, dy / safe  # unit normal from i to j
         tie = hits & (dist == 0.0)
         if tie.any():
-            normal[tie] = 0.0
-            normal[..., 0] = np.where(tie, self._tie_sign, normal[..., 0])
-        vel = self.vel[w]
-        # closing[b, i, j] = (v_j - v_i)·n_ij < 0 when the pair approaches; symmetric in i, j.
-        closing = np.einsum("bijk,bijk->bij", vel[:, None, :, :] - vel[:, :, None, :], normal)
+            nx = np.where(tie, self._tie_sign, nx)
+            ny = np.where(tie, 0.0, ny)
+        v = self._v[:, :, w]
+        # closing[i, j] = (v_j - v_i)·n_ij, negative when the pair approaches; symmetric in i, j.
+        closing = (v[0][None] - v[0][:, None]) * nx + (v[1][None] - v[1][:, None]) * ny
         exchange = np.where(hits & (closing < 0.0), closing, 0.0)
         # v_i += ((v_j - v_i)·n) n swaps the normal components of an isolated pair.
-        vel += np.einsum("bij,bijk->bik", exchange, normal)
-        self._limit_speed(vel)
+        v[0] += (exchange * nx).sum(axis=1)
+        v[1] += (exchange * ny).sum(axis=1)
+        self._limit_speed(v)
+        self._v[:, :, w] = v
         overlap = np.where(hits, self.config.agent_diameter * _SEPARATION_SLACK - dist, 0.0)
-        self.pos[w] -= 0.5 * np.einsum("bij,bijk->bik", overlap, normal)
-        self.vel[w] = vel
+        self._p[0][:, w] -= 0.5 * (overlap * nx).sum(axis=1)
+        self._p[1][:, w] -= 0.5 * (overlap * ny).sum(axis=1)
 
     # ------------------------------------------------------------------ observations
     def observe(self, idx: np.ndarray | None = None) -> np.ndarray:
@@ -343,22 +376,24 @@ class ParticleWorld:
 
         Agent-major, so that ``obs[i]`` is agent i's contiguous (B, obs_dim) batch.
         """
-        pos, vel, goals, visited = self.pos, self.vel, self.goals, self.visited
+        p, v, g, visited = self._p, self._v, self._g, self._visited
         if idx is not None:
-            pos, vel, goals, visited = pos[idx], vel[idx], goals[idx], visited[idx]
-        n, b = self.config.n_agents, pos.shape[0]
-        out = np.empty((n, b, self.obs_dim), dtype=np.float32)
-        pos_t = pos.transpose(1, 0, 2)  # (N, B, 2)
-        out[:, :, 0:2] = pos_t
-        out[:, :, 2:4] = vel.transpose(1, 0, 2)
-        # g_k - p_i for every goal k: (N, B, K, 2) flattened to (N, B, 2K).
+            p, v, g, visited = p[:, :, idx], v[:, :, idx], g[:, :, idx], visited[:, idx]
+        n, b = self.config.n_agents, p.shape[2]
+        # Filled world-last (rows of B numbers), then transposed once to (N, B, obs_dim).
+        obs = np.empty((n, self.obs_dim, b), dtype=np.float32)
+        obs[:, 0] = p[0]
+        obs[:, 1] = p[1]
+        obs[:, 2] = v[0]
+        obs[:, 3] = v[1]
         end_g = 4 + 2 * n
-        out[:, :, 4:end_g] = (goals[None, :, :, :] - pos_t[:, :, None, :]).reshape(n, b, 2 * n)
+        obs[:, 4:end_g:2] = g[0][None, :, :] - p[0][:, None, :]  # g_k - p_i, x then y per goal
+        obs[:, 5:end_g:2] = g[1][None, :, :] - p[1][:, None, :]
         if self.config.observe_visited:
-            out[:, :, end_g : end_g + n] = visited[None, :, :]
+            obs[:, end_g : end_g + n] = visited[None]
         if n > 1:
-            # p_j - p_i for j != i: rel[i, b, j] = p_j - p_i, then keep the other agents in order.
-            rel = pos[None, :, :, :] - pos_t[:, :, None, :]
-            others = rel[self._rows, :, self._others]  # (N, N-1, B, 2)
-            out[:, :, self.layout["y_-i"]] = others.transpose(0, 2, 1, 3).reshape(n, b, 2 * (n - 1))
-        return out
+            start = self.layout["y_-i"].start
+            # rel[i, j] = p_j - p_i, then keep the other agents j != i in agent order.
+            obs[:, start::2] = (p[0][None, :, :] - p[0][:, None, :])[self._rows, self._others]
+            obs[:, start + 1 :: 2] = (p[1][None, :, :] - p[1][:, None, :])[self._rows, self._others]
+        return np.ascontiguousarray(obs.transpose(0, 2, 1))

@@ -78,19 +78,17 @@ class ParticleParallelEnv(ParticleEnvBase, ParallelEnv):
 
     def step(
         self, actions: dict[str, Any]
-    ) -> tuple[
-        dict[str, np.ndarray], dict[str, float], dict[str, bool], dict[str, bool], dict[str, dict[str, Any]]
-    ]:
+    ) -> tuple[dict[str, np.ndarray], dict[str, float], dict[str, bool], dict[str, bool], dict[str, dict[str, Any]]]:
         """Apply one force (2,) in [-1, 1] per agent; returns obs, rewards, terminations, truncations, infos."""
         if not self.agents:
             what = "the episode is over" if self._started else "the env was not reset"
             raise RuntimeError(f"step() called but {what}; call reset() first")
         out = self.world.step(self._stack_actions(actions, (2,)))
         obs = self._observations()
-        rewards = out["rewards"][0].tolist()
+        rewards = out["rewards"][:, 0].tolist()
         terminated, truncated = bool(out["terminated"][0]), bool(out["truncated"][0])
         success, n_visited = bool(out["success"][0]), int(out["n_visited"][0])
-        collisions = out["collisions"][0].tolist()
+        collisions = out["collisions"][:, 0].tolist()
         agents = self.possible_agents
         infos = {
             a: {"success": success, "n_visited": n_visited, "collisions": collisions[i]} for i, a in enumerate(agents)

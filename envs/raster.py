@@ -55,7 +55,7 @@ def draw_frame(
     def to_px(p: np.ndarray) -> tuple[float, float]:
         return (p[0] + half_view) * scale, (half_view - p[1]) * scale
 
-    lo, hi = int(round((half_view - arena_size) * scale)), int(round((half_view + arena_size) * scale))
+    lo, hi = round((half_view - arena_size) * scale), round((half_view + arena_size) * scale)
     img[lo:hi, lo:hi] = ARENA
     r_goal = max(goal_radius * scale, MIN_GOAL_RADIUS_PX)
     for g, done in zip(np.asarray(goals), np.asarray(visited)):

@@ -116,12 +116,12 @@ class VecParticleEnv(ParticleEnvBase):
             obs[:, idx] = world.observe(idx)
         n = world.config.n_agents
         # Agent-major copies (N, B): one allocation per field, and every agent gets its own row.
-        rewards = np.ascontiguousarray(out["rewards"].T)
+        rewards = out["rewards"]  # already agent-major and fresh
         term = np.repeat(out["terminated"][None], n, axis=0)
         trunc = np.repeat(out["truncated"][None], n, axis=0)
         success = np.repeat(out["success"][None], n, axis=0)
         n_visited = np.repeat(out["n_visited"][None], n, axis=0)
-        collisions = np.ascontiguousarray(out["collisions"].T)
+        collisions = out["collisions"]
         infos = {
             a: {
                 "terminal_observation": terminal[i],

@@ -1,0 +1,132 @@
+"""The README's main job: train br-TD3 (dyadic) on cooperative collection and show what it learned.
+
+``python -m sb3_br.demo`` (or ``make demo``) trains a team of two agents on an easy configuration of
+the paper's cooperative-collection world (static goals, a larger goal radius, a smaller arena,
+shorter episodes: the paper's protocol needs hours, see the README), evaluates it greedily against
+a random team on the same seeds, prints both, and writes to ``demo_output/``:
+
+* ``learning_curve.png``: greedy evaluation reward and success rate over training, the random
+  team's level as a reference line;
+* ``trained_team.gif``: one episode of the trained team;
+* ``br_td3_team.zip``: the trained team (``BRTD3.load``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch as th
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.noise import NormalActionNoise
+
+import envs
+from envs.render import rollout_frames, save_gif
+from sb3_br.br_td3 import BRTD3
+from sb3_br.common.evaluation import RandomTeam, TeamEvaluation, evaluate_team
+
+ENV_ID = "CooperativeCollection-v0"
+# Easy enough to learn in minutes on 2 cores; every value is a keyword of the paper's world. The
+# goals are given explicitly so that the training and evaluation worlds share one static layout.
+EASY_WORLD: dict[str, Any] = {
+    "n_agents": 2, "static_goals": True, "goals": [[0.25, 0.3], [-0.3, -0.2]], "goal_radius": 0.1,
+    "arena_size": 0.5, "max_cycles": 50,
+}
+# A higher update-to-data ratio than the paper's 5 per 1,000 (SPEC §5), for the same reason.
+EASY_LEARNER: dict[str, Any] = {
+    "learning_starts": 1_000, "batch_size": 128, "buffer_size": 50_000, "train_freq": 4, "gradient_steps": 2,
+    "learning_rate": 1e-3, "gamma": 0.95, "tau": 0.01,
+}
+
+
+class EvalCurve(BaseCallback):
+    """Greedy evaluation every ``eval_freq`` timesteps, kept in memory for the plot."""
+
+    def __init__(self, eval_env: Any, eval_freq: int, n_episodes: int, seed: int) -> None:
+        super().__init__()
+        self.eval_env, self.eval_freq, self.n_episodes, self.seed = eval_env, eval_freq, n_episodes, seed
+        self.timesteps: list[int] = []
+        self.results: list[TeamEvaluation] = []
+        self._next = 0
+
+    def _on_step(self) -> bool:
+        if self.num_timesteps >= self._next:
+            self._next += self.eval_freq
+            self.timesteps.append(self.num_timesteps)
+            self.results.append(evaluate_team(self.model, self.eval_env, self.n_episodes, seed=self.seed))
+        return True
+
+
+def plot_curve(curve: EvalCurve, random_team: TeamEvaluation, path: Path) -> Path:
+    """Learning curve PNG: evaluation reward and success rate against timesteps."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (ax_r, ax_s) = plt.subplots(1, 2, figsize=(10, 3.8))
+    steps = np.asarray(curve.timesteps)
+    ax_r.plot(steps, [r.mean_reward for r in curve.results], marker="o", label="br-TD3 (dyadic), greedy")
+    ax_r.axhline(random_team.mean_reward, color="grey", ls="--", label="random team")
+    ax_r.set(xlabel="timesteps", ylabel="mean episode reward per agent", title="Reward")
+    ax_s.plot(steps, [r.success_rate for r in curve.results], marker="o", color="tab:green", label="br-TD3 (dyadic)")
+    ax_s.axhline(random_team.success_rate, color="grey", ls="--", label="random team")
+    ax_s.set(xlabel="timesteps", ylabel="success rate", title="All goals visited", ylim=(-0.05, 1.05))
+    for ax in (ax_r, ax_s):
+        ax.grid(alpha=0.3)
+        ax.legend(loc="lower right")
+    fig.suptitle(f"{ENV_ID} {EASY_WORLD}", fontsize=8)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def main(argv: Sequence[str] | None = None) -> dict[str, TeamEvaluation]:
+    """Train, evaluate against a random team, plot, save a GIF and the model."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--timesteps", type=int, default=20_000, help="training transitions (all worlds)")
+    parser.add_argument("--n-envs", type=int, default=4, help="worlds stepped together")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--eval-episodes", type=int, default=20)
+    parser.add_argument("--out", type=Path, default=Path("demo_output"))
+    args = parser.parse_args(argv)
+    th.set_num_threads(1)  # small networks: one thread per process is faster than two fighting
+
+    venv = envs.make_vec(ENV_ID, args.n_envs, **EASY_WORLD)
+    eval_env = envs.make_vec(ENV_ID, 10, **EASY_WORLD)
+    noise = NormalActionNoise(np.zeros(2), 0.3 * np.ones(2))
+    model = BRTD3("MlpPolicy", venv, br_mode="dyadic", seed=args.seed, action_noise=noise, verbose=0, **EASY_LEARNER)
+    curve = EvalCurve(eval_env, eval_freq=max(args.timesteps // 10, 1), n_episodes=args.eval_episodes, seed=1000)
+    print(f"Training br-TD3 (dyadic) on {ENV_ID} {EASY_WORLD}: {args.timesteps} timesteps, {args.n_envs} worlds")
+    start = time.time()
+    model.learn(args.timesteps, callback=curve, progress_bar=True)
+    elapsed = time.time() - start
+
+    trained = evaluate_team(model, eval_env, args.eval_episodes, seed=1000)
+    random_team = evaluate_team(RandomTeam(venv, seed=args.seed), eval_env, args.eval_episodes, seed=1000)
+    print(f"\nTrained in {elapsed:.0f} s; {model.n_success_episodes} of {model._episode_num} exploration episodes succeeded")
+    print(f"  trained team ({args.eval_episodes} greedy episodes): {trained.summary()}")
+    print(f"  random team  ({args.eval_episodes} episodes):        {random_team.summary()}")
+
+    args.out.mkdir(parents=True, exist_ok=True)
+    model.save(args.out / "br_td3_team.zip")
+    print(f"  learning curve: {plot_curve(curve, random_team, args.out / 'learning_curve.png')}")
+    render_env = envs.make(ENV_ID, render_mode="rgb_array", **EASY_WORLD)
+
+    def policy(obs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        return model.predict(obs, deterministic=True)[0]
+
+    gif = save_gif(rollout_frames(render_env, policy, seed=1000), args.out / "trained_team.gif")
+    print(f"  episode GIF:    {gif}")
+    print(f"  model:          {args.out / 'br_td3_team.zip'}")
+    return {"trained": trained, "random": random_team}
+
+
+if __name__ == "__main__":
+    main()
