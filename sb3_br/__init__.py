@@ -1,13 +1,17 @@
 """sb3-br: decentralized best-response actor-critic in the Stable-Baselines3 style.
 
-``BRTD3`` and ``BRSAC`` are teams of per-agent SB3 learners (br-AC, SPEC §2).
+``BRTD3`` and ``BRSAC`` are teams of per-agent SB3 learners (br-AC, SPEC §2); ``MADDPG`` and
+``MASAC`` the centralized-critic baselines, ``ITD3`` and ``ISAC`` independent SB3 learners (SPEC §3).
 """
 
 from sb3_br.br_sac import BRSAC
 from sb3_br.br_td3 import BRTD3
 from sb3_br.common.team import TeamAlgorithm
 from sb3_br.common.vec_env import MultiAgentVecEnv
+from sb3_br.independent import ISAC, ITD3
+from sb3_br.maddpg import MADDPG
+from sb3_br.masac import MASAC
 
 __version__ = "0.1.0"
 
-__all__ = ["BRSAC", "BRTD3", "MultiAgentVecEnv", "TeamAlgorithm", "__version__"]
+__all__ = ["BRSAC", "BRTD3", "ISAC", "ITD3", "MADDPG", "MASAC", "MultiAgentVecEnv", "TeamAlgorithm", "__version__"]

@@ -96,7 +96,7 @@ def test_native_target_takes_max_and_task_target_min(cls):
     # y_int = r_2 + 0.5 * min(2, 5) = -3 + 1 = -2 (no entropy with α = 0)
     assert y_int.item() == pytest.approx(-2.0)
     # A terminal transition does not bootstrap either critic.
-    y_int_d, y_nat_d, _ = learner.compute_targets(*((batch(done=1.0),) + args[1:]))
+    y_int_d, y_nat_d, _ = learner.compute_targets(batch(done=1.0), *args[1:])
     assert y_int_d.item() == pytest.approx(-3.0) and y_nat_d.item() == pytest.approx(1.0)
 
 

@@ -102,7 +102,7 @@ def test_load_refuses_env_with_other_agents_or_spaces(tmp_path):
     other_obs = envs.cooperative_collection_v0.parallel_env(n_agents=2, observe_visited=True)
     with pytest.raises(ValueError, match="'agent_0': the env's observation space"):
         BRTD3.load(tmp_path / "m", env=other_obs)
-    with pytest.raises(ValueError, match="BRTD3 team; load it with BRTD3.load"):
+    with pytest.raises(ValueError, match=r"BRTD3 team; load it with BRTD3\.load"):
         BRSAC.load(tmp_path / "m")
 
 

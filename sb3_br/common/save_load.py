@@ -123,6 +123,7 @@ def load_team(
                 io.BytesIO(zf.read(f"agents/{name}.zip")), env=space_env, device=device, **kwargs
             )
             team.agents[name] = learner
+    team.set_logger(team.logger)
     return team
 
 

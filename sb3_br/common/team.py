@@ -160,6 +160,7 @@ class TeamAlgorithm:
                 )
             learner.team_rng = rng
             self.agents[name] = learner
+        self.set_logger(self.logger)  # train_agents() works before learn(), with a stdout-only logger
         if self.verbose >= 1:
             device = next(iter(self.agents.values())).device
             print(f"{type(self).__name__}: {self.n_agents} agents on {self.n_envs} world(s), device {device}")

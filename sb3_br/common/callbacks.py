@@ -1,0 +1,238 @@
+"""Callbacks for teams: SB3's ``EvalCallback`` for a team, and the Optuna trial variant of rl-zoo.
+
+:class:`TeamEvalCallback` plays greedy episodes on a separate env every ``eval_freq`` calls or
+every ``eval_every_episodes`` exploration episodes (the paper's protocol: one greedy 100-step
+episode after every 10th exploration episode, SPEC §5), logs per-agent results, counts the
+successful evaluation episodes (``d_ev``) next to the team's successful exploration episodes
+(``d_ex``), writes ``evaluations.npz`` and keeps ``best_model.zip``.
+"""
+
+from __future__ import annotations
+
+import io
+import os
+from typing import Any, Protocol
+
+import numpy as np
+from stable_baselines3.common.callbacks import BaseCallback, EventCallback
+
+from sb3_br.common.evaluation import TeamEvaluation, evaluate_team
+from sb3_br.common.save_load import atomic_write
+from sb3_br.common.vec_env import MultiAgentVecEnv, as_team_env
+
+
+class TeamEvalCallback(EventCallback):
+    """Evaluate a team periodically on a separate env (SB3's ``EvalCallback`` for teams).
+
+    :param eval_env: the evaluation env (PettingZoo ``ParallelEnv``, ``envs.make_vec`` batch or
+        :class:`~sb3_br.common.vec_env.MultiAgentVecEnv`), never the training env
+    :param callback_on_new_best: called when the mean reward beats the best so far (its
+        ``parent`` is this callback, so SB3's ``StopTrainingOnRewardThreshold`` works)
+    :param callback_after_eval: called after every evaluation (e.g. ``StopTrainingOnNoModelImprovement``)
+    :param n_eval_episodes: greedy episodes per evaluation
+    :param eval_freq: evaluate every ``eval_freq`` calls (one call per joint step of all worlds,
+        as SB3 counts); ``<= 0`` disables this trigger
+    :param eval_every_episodes: evaluate after every ``k``-th finished exploration episode
+        (summed over worlds; when several finish at once, at most one evaluation); ``<= 0`` disables
+    :param log_path: folder of ``evaluations.npz`` (``None``: not written)
+    :param best_model_save_path: folder of ``best_model.zip`` (``None``: not saved)
+    :param deterministic: greedy actions
+    :param eval_seed: seed of the evaluation env's first reset; later evaluations continue its
+        random stream, so that each one sees new starts (and new goals when they are random)
+    :param verbose: 1 prints one line per evaluation
+
+    ``evaluations.npz`` holds ``timesteps`` (E,), ``results`` (E, n_eval_episodes, N) return of
+    each agent, ``ep_lengths`` and ``successes`` (E, n_eval_episodes), ``episodes`` (E,) exploration
+    episodes so far, ``d_ex`` (E,) successful exploration episodes so far, ``d_ev`` (E,) successful
+    evaluation episodes so far, and ``agents`` (N,) names.
+    """
+
+    def __init__(
+        self,
+        eval_env: Any,
+        callback_on_new_best: BaseCallback | None = None,
+        callback_after_eval: BaseCallback | None = None,
+        n_eval_episodes: int = 5,
+        eval_freq: int = 10_000,
+        eval_every_episodes: int = 0,
+        log_path: str | os.PathLike | None = None,
+        best_model_save_path: str | os.PathLike | None = None,
+        deterministic: bool = True,
+        eval_seed: int | None = None,
+        verbose: int = 1,
+    ) -> None:
+        super().__init__(callback_after_eval, verbose=verbose)
+        if n_eval_episodes < 1:
+            raise ValueError(f"n_eval_episodes must be at least 1, got {n_eval_episodes}.")
+        self.callback_on_new_best = callback_on_new_best
+        if callback_on_new_best is not None:
+            callback_on_new_best.parent = self
+        self.eval_env: MultiAgentVecEnv = as_team_env(eval_env)
+        self.n_eval_episodes = int(n_eval_episodes)
+        self.eval_freq = int(eval_freq)
+        self.eval_every_episodes = int(eval_every_episodes)
+        self.log_path = None if log_path is None else os.fspath(log_path)
+        self.best_model_save_path = None if best_model_save_path is None else os.fspath(best_model_save_path)
+        self.deterministic = deterministic
+        self.eval_seed = eval_seed
+        self.best_mean_reward = -np.inf
+        self.last_mean_reward = -np.inf
+        self.last_evaluation: TeamEvaluation | None = None
+        self.n_eval_successes = 0
+        self.n_exploration_episodes = 0
+        self._pending_successes = 0
+        self._history: dict[str, list[Any]] = {
+            k: [] for k in ("timesteps", "results", "ep_lengths", "successes", "episodes", "d_ex", "d_ev")
+        }
+
+    @property
+    def n_evaluations(self) -> int:
+        """Evaluations run so far."""
+        return len(self._history["timesteps"])
+
+    @property
+    def n_exploration_successes(self) -> int:
+        """Successful exploration episodes of the team so far (``d_ex``)."""
+        return int(getattr(self.model, "n_success_episodes", 0)) + self._pending_successes
+
+    def _init_callback(self) -> None:
+        for folder in (self.log_path, self.best_model_save_path):
+            if folder is not None:
+                os.makedirs(folder, exist_ok=True)
+        if self.callback_on_new_best is not None:
+            self.callback_on_new_best.init_callback(self.model)
+        self._pending_successes = 0
+
+    def _episodes_this_step(self) -> tuple[int, int]:
+        """(finished, successful) exploration episodes of the current joint step.
+
+        The team calls ``on_step`` before its own episode bookkeeping (SB3's order, which
+        ``StopTrainingOnMaxEpisodes`` relies on too), so this step's episodes are read from the
+        loop's ``step`` rather than from the team's counters.
+        """
+        step = self.locals.get("step")
+        if step is None or not hasattr(step, "dones"):
+            return 0, 0
+        dones = np.asarray(step.dones, dtype=bool)
+        success = np.asarray(getattr(step, "success", np.zeros_like(dones)), dtype=bool)
+        return int(dones.sum()), int((dones & success).sum())
+
+    def _on_step(self) -> bool:
+        finished, successes = self._episodes_this_step()
+        self._pending_successes = successes
+        before = self.n_exploration_episodes
+        self.n_exploration_episodes += finished
+        due = self.eval_freq > 0 and self.n_calls % self.eval_freq == 0
+        k = self.eval_every_episodes
+        if k > 0 and self.n_exploration_episodes // k > before // k:
+            due = True
+        return self.evaluate() if due else True
+
+    def evaluate(self) -> bool:
+        """Run one evaluation now; returns False when a child callback asks to stop training."""
+        seed = self.eval_seed if self.n_evaluations == 0 else None
+        result = evaluate_team(self.model, self.eval_env, self.n_eval_episodes, self.deterministic, seed=seed)
+        self.last_evaluation = result
+        self.n_eval_successes += int(result.successes.sum())
+        history = self._history
+        history["timesteps"].append(self.num_timesteps)
+        history["results"].append(result.episode_rewards)
+        history["ep_lengths"].append(result.episode_lengths)
+        history["successes"].append(result.successes)
+        history["episodes"].append(self.n_exploration_episodes)
+        history["d_ex"].append(self.n_exploration_successes)
+        history["d_ev"].append(self.n_eval_successes)
+        if self.log_path is not None:
+            self._write_evaluations()
+
+        mean_reward = result.mean_reward
+        self.last_mean_reward = mean_reward
+        if self.verbose >= 1:
+            print(
+                f"Eval num_timesteps={self.num_timesteps}, episodes={self.n_exploration_episodes}: {result.summary()} | "
+                f"d_ev {self.n_eval_successes} | d_ex {self.n_exploration_successes}"
+            )
+        log = self.logger
+        log.record("eval/mean_reward", mean_reward)
+        log.record("eval/mean_ep_length", float(result.episode_lengths.mean()))
+        log.record("eval/success_rate", result.success_rate)
+        log.record("eval/reward_per_step", float(result.reward_per_step.mean()))
+        for name, value in zip(result.agents, result.episode_rewards.mean(axis=0)):
+            log.record(f"eval/{name}/mean_reward", float(value))
+        log.record("eval/n_eval_successes", self.n_eval_successes)
+        log.record("eval/n_exploration_successes", self.n_exploration_successes)
+        log.record("time/total_timesteps", self.num_timesteps, exclude="tensorboard")
+        log.dump(self.num_timesteps)
+
+        continue_training = True
+        if mean_reward > self.best_mean_reward:
+            if self.verbose >= 1:
+                print("New best mean reward!")
+            if self.best_model_save_path is not None:
+                self.model.save(os.path.join(self.best_model_save_path, "best_model"))
+            self.best_mean_reward = float(mean_reward)
+            if self.callback_on_new_best is not None:
+                continue_training = self.callback_on_new_best.on_step()
+        if self.callback is not None:
+            continue_training = continue_training and self._on_event()
+        return continue_training
+
+    def evaluations(self) -> dict[str, np.ndarray]:
+        """The evaluation history as the arrays written to ``evaluations.npz``."""
+        h = self._history
+        n_agents = self.eval_env.n_agents
+        return {
+            "timesteps": np.asarray(h["timesteps"], dtype=np.int64),
+            "results": np.asarray(h["results"], dtype=np.float64).reshape(-1, self.n_eval_episodes, n_agents),
+            "ep_lengths": np.asarray(h["ep_lengths"], dtype=np.int64).reshape(-1, self.n_eval_episodes),
+            "successes": np.asarray(h["successes"], dtype=bool).reshape(-1, self.n_eval_episodes),
+            "episodes": np.asarray(h["episodes"], dtype=np.int64),
+            "d_ex": np.asarray(h["d_ex"], dtype=np.int64),
+            "d_ev": np.asarray(h["d_ev"], dtype=np.int64),
+            "agents": np.asarray(list(self.eval_env.agents), dtype=str),
+        }
+
+    def _write_evaluations(self) -> None:
+        # Written whole and moved into place: a crash never leaves a truncated npz behind.
+        assert self.log_path is not None
+        buf = io.BytesIO()
+        np.savez(buf, **self.evaluations())
+        atomic_write(os.path.join(self.log_path, "evaluations.npz"), lambda f: f.write(buf.getvalue()))
+
+    def update_child_locals(self, locals_: dict[str, Any]) -> None:
+        """Pass the loop's locals on to the child callbacks."""
+        if self.callback is not None:
+            self.callback.update_locals(locals_)
+        if self.callback_on_new_best is not None:
+            self.callback_on_new_best.update_locals(locals_)
+
+
+class TrialLike(Protocol):
+    """What :class:`TrialEvalCallback` needs of an ``optuna.Trial`` (kept optional: optuna is an extra)."""
+
+    def report(self, value: float, step: int) -> None: ...
+
+    def should_prune(self) -> bool: ...
+
+
+class TrialEvalCallback(TeamEvalCallback):
+    """rl-zoo's ``TrialEvalCallback`` for teams: report every evaluation to Optuna, stop when pruned.
+
+    :param trial: the Optuna trial
+    Other arguments: see :class:`TeamEvalCallback`.
+    """
+
+    def __init__(self, eval_env: Any, trial: TrialLike, **kwargs: Any) -> None:
+        kwargs.setdefault("verbose", 0)
+        super().__init__(eval_env, **kwargs)
+        self.trial = trial
+        self.is_pruned = False
+
+    def evaluate(self) -> bool:
+        """Evaluate, report the mean reward at this evaluation's index, prune if Optuna says so."""
+        continue_training = super().evaluate()
+        self.trial.report(self.last_mean_reward, self.n_evaluations)
+        if self.trial.should_prune():
+            self.is_pruned = True
+            return False
+        return continue_training

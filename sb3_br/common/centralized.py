@@ -1,0 +1,319 @@
+"""Centralized training, decentralized execution (MADDPG, MASAC; SPEC §3): the one seam where an
+agent's training reads the other agents' data.
+
+Everything that crosses from one agent to another goes through :class:`CentralizedBatch`, which is
+built in one place, :meth:`CentralizedTeam._centralized_batch`. Each learner's own buffer is a
+plain SB3 ``ReplayBuffer`` of ``(s_i, a_i, r_i, done, s_i')`` (what an independent learner stores);
+the buffers are filled in lockstep, so row ``(k, b)`` is the same joint transition in every one of
+them, and the team reads that row from all of them to assemble the centralized batch. Acting stays
+decentralized: each actor sees only its own observation.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.buffers import ReplayBuffer
+from stable_baselines3.common.policies import ContinuousCritic
+from stable_baselines3.common.torch_layers import FlattenExtractor
+from stable_baselines3.common.type_aliases import Schedule
+from torch import nn
+
+from sb3_br.common.br_policy import DEFAULT_NET_ARCH
+from sb3_br.common.team import TeamAlgorithm
+
+# Mixed into the team seed so the team's index stream never equals agent 0's stream (seed + 0).
+_INDEX_STREAM_TAG = 0x5EA4
+
+
+@dataclass
+class CentralizedBatch:
+    """One minibatch of joint transitions, as every agent of a centralized team sees it.
+
+    Row k of every field is the same joint transition (same buffer slot, same world).
+
+    :param observations: agent order, ``s_j`` of shape (batch, obs_dim_j)
+    :param next_observations: agent order, ``s_j'`` of shape (batch, obs_dim_j)
+    :param joint_actions: the stored joint action ``a = (a_0 … a_{N-1})``, normalized, (batch, sum_j d_j)
+    :param rewards: joint reward ``(r_0 … r_{N-1})``, (batch, N)
+    :param dones: 1 where the next state is terminal, (batch, 1); a time-limit cut is 0 (bootstrap)
+    :param next_policies: agent order, the network agent j's next action comes from at ``s_j'``
+        (MADDPG: its target actor; MASAC: its current actor)
+    """
+
+    observations: list[th.Tensor]
+    next_observations: list[th.Tensor]
+    joint_actions: th.Tensor
+    rewards: th.Tensor
+    dones: th.Tensor
+    next_policies: list[nn.Module]
+
+    @property
+    def joint_observations(self) -> th.Tensor:
+        """``(s_0 … s_{N-1})`` concatenated in agent order: the critic's observation input."""
+        return th.cat(self.observations, dim=1)
+
+    @property
+    def joint_next_observations(self) -> th.Tensor:
+        """``(s_0' … s_{N-1}')`` concatenated in agent order."""
+        return th.cat(self.next_observations, dim=1)
+
+
+def _check_layout(obs_dims: Sequence[int] | None, action_dims: Sequence[int] | None, agent_index: int) -> None:
+    if not obs_dims or not action_dims or len(obs_dims) != len(action_dims):
+        raise ValueError(
+            f"A centralized learner needs obs_dims and action_dims of every agent (same length), "
+            f"got obs_dims={obs_dims}, action_dims={action_dims}."
+        )
+    if not 0 <= agent_index < len(action_dims):
+        raise ValueError(f"agent_index {agent_index} out of range for {len(action_dims)} agents.")
+
+
+class CentralizedCriticMixin:
+    """Mixed into SB3's ``TD3Policy`` / ``SACPolicy``: the actor keeps the agent's own observation
+    space, the critic (and its target) read ``[s_0, …, s_{N-1}, a_0, …, a_{N-1}]``.
+
+    Extra keyword arguments (the learner fills them in): ``obs_dims`` (every agent's flat
+    observation size, agent order), ``action_dims`` (every agent's action size), ``agent_index``
+    (i). ``net_arch`` defaults to (64, 64) (Table A3), ``n_critics`` to :attr:`default_n_critics`.
+    """
+
+    default_n_critics: int = 2
+    critic_kwargs: dict[str, Any]
+    device: th.device
+
+    def __init__(
+        self,
+        observation_space: spaces.Space,
+        action_space: spaces.Box,
+        lr_schedule: Schedule,
+        net_arch: list[int] | dict[str, list[int]] | None = None,
+        *args: Any,
+        obs_dims: Sequence[int] | None = None,
+        action_dims: Sequence[int] | None = None,
+        agent_index: int = 0,
+        **kwargs: Any,
+    ) -> None:
+        _check_layout(obs_dims, action_dims, agent_index)
+        assert obs_dims is not None and action_dims is not None
+        if kwargs.get("share_features_extractor"):
+            raise ValueError("The critic reads every agent's observation, the actor only its own: they cannot share features.")
+        self.obs_dims = [int(d) for d in obs_dims]
+        self.action_dims = [int(d) for d in action_dims]
+        self.agent_index = int(agent_index)
+        self.own_offset = int(sum(self.action_dims[: self.agent_index]))
+        kwargs.setdefault("n_critics", self.default_n_critics)
+        net_arch = list(DEFAULT_NET_ARCH) if net_arch is None else net_arch
+        super().__init__(observation_space, action_space, lr_schedule, net_arch, *args, **kwargs)  # type: ignore[call-arg]
+
+    @property
+    def joint_observation_space(self) -> spaces.Box:
+        """Box over every agent's flat observation, concatenated (what the critic reads as "obs")."""
+        return spaces.Box(-np.inf, np.inf, shape=(sum(self.obs_dims),), dtype=np.float32)
+
+    @property
+    def joint_action_space(self) -> spaces.Box:
+        """Box(-1, 1) over the joint action."""
+        return spaces.Box(-1.0, 1.0, shape=(sum(self.action_dims),), dtype=np.float32)
+
+    def make_critic(self, features_extractor: Any = None) -> ContinuousCritic:
+        """Centralized critic ``Q_i(s_0 … s_{N-1}, a)``: its own flatten extractor on the joint observation."""
+        space = self.joint_observation_space
+        kwargs = {
+            **self.critic_kwargs,
+            "observation_space": space,
+            "action_space": self.joint_action_space,
+            "features_extractor": FlattenExtractor(space),
+            "features_dim": int(space.shape[0]),
+        }
+        return ContinuousCritic(**kwargs).to(self.device)
+
+    def with_own_action(self, joint_action: th.Tensor, own_action: th.Tensor) -> th.Tensor:
+        """``joint_action`` with agent i's slice replaced by ``own_action`` (the others' stay)."""
+        end = self.own_offset + self.action_dims[self.agent_index]
+        return th.cat([joint_action[:, : self.own_offset], own_action, joint_action[:, end:]], dim=1)
+
+    def _get_constructor_parameters(self) -> dict[str, Any]:
+        data = super()._get_constructor_parameters()  # type: ignore[misc]
+        data.update(obs_dims=self.obs_dims, action_dims=self.action_dims, agent_index=self.agent_index)
+        return data
+
+
+class CentralizedLearnerMixin:
+    """Mixed into SB3's ``TD3`` / ``SAC``: agent i of a centralized team.
+
+    Its buffer is SB3's plain ``ReplayBuffer`` of ``(s_i, a_i, r_i, done, s_i')``; it never trains
+    on it alone (``train()`` refuses): the team hands it a :class:`CentralizedBatch` instead, in
+    two phases per gradient step, :meth:`compute_targets` for every agent and then
+    :meth:`train_centralized` for every agent, so no agent's target sees another's fresh update.
+
+    :param obs_dims: flat observation size of every agent, agent order
+    :param action_dims: action size of every agent, agent order
+    :param agent_index: this agent's index i
+    """
+
+    policy: Any
+    replay_buffer: ReplayBuffer | None
+
+    def __init__(
+        self,
+        policy: Any,
+        env: Any,
+        *args: Any,
+        obs_dims: Sequence[int] = (),
+        action_dims: Sequence[int] = (),
+        agent_index: int = 0,
+        _init_setup_model: bool = True,
+        **kwargs: Any,
+    ) -> None:
+        if kwargs.get("optimize_memory_usage", False):
+            raise ValueError("Centralized learners read buffer rows directly; optimize_memory_usage must be False.")
+        if kwargs.get("n_steps", 1) != 1:
+            raise ValueError("Centralized learners use one-step targets; n_steps must be 1.")
+        if kwargs.get("replay_buffer_class") not in (None, ReplayBuffer):
+            raise ValueError("Centralized learners need SB3's plain ReplayBuffer (the team reads its rows).")
+        super().__init__(policy, env, *args, _init_setup_model=False, **kwargs)  # type: ignore[call-arg]
+        self.obs_dims = [int(d) for d in obs_dims]
+        self.action_dims = [int(d) for d in action_dims]
+        self.agent_index = int(agent_index)
+        if _init_setup_model:
+            self._setup_model()
+
+    def _setup_model(self) -> None:
+        _check_layout(self.obs_dims, self.action_dims, self.agent_index)
+        layout = {"obs_dims": self.obs_dims, "action_dims": self.action_dims, "agent_index": self.agent_index}
+        self.policy_kwargs = {**self.policy_kwargs, **layout}  # type: ignore[has-type]
+        super()._setup_model()  # type: ignore[misc]
+
+    def train(self, gradient_steps: int, batch_size: int = 100) -> None:
+        """Refused: a centralized learner trains only on its team's batch (``team.train_agents``)."""
+        raise RuntimeError(
+            f"{type(self).__name__} trains on the team's centralized batch: call the team's train_agents(), "
+            "not the learner's train()."
+        )
+
+    def next_policy(self) -> nn.Module:
+        """The network the other agents' targets use for this agent's next action."""
+        raise NotImplementedError
+
+    def optimizers(self) -> list[th.optim.Optimizer]:
+        """Every optimizer of this learner (for the learning-rate schedule)."""
+        return [self.policy.actor.optimizer, self.policy.critic.optimizer]
+
+    def compute_targets(self, batch: CentralizedBatch) -> th.Tensor:
+        """Critic target ``y_i``, (batch, 1), from every agent's next action on its own next observation."""
+        raise NotImplementedError
+
+    def train_centralized(self, batch: CentralizedBatch, target: th.Tensor) -> dict[str, float]:
+        """One gradient step of agent i on ``batch`` towards ``target``; returns this step's losses."""
+        raise NotImplementedError
+
+    def start_centralized_training(self) -> None:
+        """Before a round of steps: training mode and the learning-rate schedule (SB3's ``train`` preamble)."""
+        self.policy.set_training_mode(True)
+        self._update_learning_rate(self.optimizers())  # type: ignore[attr-defined]
+
+    def record_losses(self, losses: dict[str, list[float]]) -> None:
+        """Log the mean of each loss of a round of steps under ``train/`` (the team prefixes the agent)."""
+        logger = self.logger  # type: ignore[attr-defined]
+        logger.record("train/n_updates", self._n_updates, exclude="tensorboard")  # type: ignore[attr-defined]
+        for key, values in losses.items():
+            if values:
+                logger.record(f"train/{key}", float(np.mean(values)))
+
+
+class CentralizedTeam(TeamAlgorithm):
+    """Team base of MADDPG and MASAC: lockstep buffers, one shared minibatch per gradient step.
+
+    Every learner must use the same ``buffer_size`` and ``batch_size`` (the buffers are read row
+    by row together). The minibatch indices are drawn from a team-level generator seeded from the
+    team seed; whatever an agent samples itself (target noise, SAC actions) it draws in its own
+    random stream, as in every other team.
+    """
+
+    def _setup_model(self) -> None:
+        super()._setup_model()
+        for field in ("buffer_size", "batch_size"):
+            values = {name: getattr(learner, field) for name, learner in self.agents.items()}
+            if len(set(values.values())) > 1:
+                raise ValueError(f"Every agent of a {type(self).__name__} team needs the same {field}, got {values}.")
+        seed = None if self.seed is None else [int(self.seed), _INDEX_STREAM_TAG]
+        self._index_rng = np.random.default_rng(seed)
+
+    def _learner_specific_kwargs(self, agent_index: int) -> dict[str, Any]:
+        obs_dims = [int(np.prod(self.observation_spaces[name].shape)) for name in self.agent_names]
+        return {"obs_dims": obs_dims, "action_dims": self.action_dims, "agent_index": agent_index}
+
+    def _sample_indices(self, batch_size: int) -> tuple[np.ndarray, np.ndarray]:
+        """One set of (slot, world) indices for every buffer, as SB3's ``ReplayBuffer.sample`` draws them."""
+        buffers = [learner.replay_buffer for learner in self.agents.values()]
+        fill = {(buf.pos, buf.full) for buf in buffers}  # type: ignore[union-attr]
+        if len(fill) != 1:
+            raise RuntimeError(f"The agents' buffers are out of lockstep (pos, full): {fill}.")
+        pos, full = fill.pop()
+        upper = buffers[0].buffer_size if full else pos  # type: ignore[union-attr]
+        if upper == 0:
+            raise RuntimeError("The replay buffers are empty: nothing to train on yet.")
+        slots = self._index_rng.integers(0, upper, size=batch_size)
+        worlds = self._index_rng.integers(0, self.n_envs, size=batch_size)
+        return slots, worlds
+
+    def _centralized_batch(self, slots: np.ndarray, worlds: np.ndarray) -> CentralizedBatch:
+        """THE seam: rows ``(slots, worlds)`` of every agent's buffer, and every agent's next-action
+        network, assembled into the batch each learner's centralized critic trains on."""
+        learners = [self.agents[name] for name in self.agent_names]
+        buffers: list[ReplayBuffer] = [learner.replay_buffer for learner in learners]  # type: ignore[misc]
+        n = len(slots)
+
+        def rows(buf: ReplayBuffer, field: str) -> th.Tensor:
+            return buf.to_torch(getattr(buf, field)[slots, worlds].reshape(n, -1))
+
+        ref = buffers[0]
+        # A time-limit cut is not a terminal state: bootstrap through it (as SB3's buffer does).
+        dones = ref.dones[slots, worlds] * (1 - ref.timeouts[slots, worlds])
+        return CentralizedBatch(
+            observations=[rows(buf, "observations") for buf in buffers],
+            next_observations=[rows(buf, "next_observations") for buf in buffers],
+            joint_actions=th.cat([rows(buf, "actions") for buf in buffers], dim=1),
+            rewards=th.cat([rows(buf, "rewards") for buf in buffers], dim=1),
+            dones=ref.to_torch(dones.reshape(n, 1)),
+            next_policies=[learner.next_policy() for learner in learners],  # type: ignore[attr-defined]
+        )
+
+    def train_agents(self, gradient_steps: dict[str, int] | int, agents: list[str] | None = None) -> None:
+        """Centralized training: per gradient step one shared minibatch; first every due agent's
+        target, then every due agent's update (so the result does not depend on the agent order).
+
+        :param gradient_steps: agent -> number of steps, or one number for every agent
+        :param agents: restrict to these agents (default: all, or the keys of ``gradient_steps``)
+        """
+        if isinstance(gradient_steps, int):
+            gradient_steps = {name: gradient_steps for name in (agents or list(self.agents))}
+        due = {name: steps for name, steps in gradient_steps.items() if agents is None or name in agents}
+        if not due:
+            return
+        learners = {name: self.agents[name] for name in due}
+        losses: dict[str, dict[str, list[float]]] = {name: {} for name in due}
+        for learner in learners.values():
+            learner._update_current_progress_remaining(self.num_timesteps, max(self._total_timesteps, 1))
+            learner.start_centralized_training()  # type: ignore[attr-defined]
+        batch_size = next(iter(learners.values())).batch_size
+        for k in range(max(due.values())):
+            active = [name for name in due if due[name] > k]
+            batch = self._centralized_batch(*self._sample_indices(batch_size))
+            targets = {}
+            for name in active:
+                with learners[name].team_rng:
+                    targets[name] = learners[name].compute_targets(batch)  # type: ignore[attr-defined]
+            for name in active:
+                with learners[name].team_rng:
+                    step_losses = learners[name].train_centralized(batch, targets[name])  # type: ignore[attr-defined]
+                for key, value in step_losses.items():
+                    losses[name].setdefault(key, []).append(value)
+        for name, learner in learners.items():
+            learner.record_losses(losses[name])  # type: ignore[attr-defined]

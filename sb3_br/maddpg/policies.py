@@ -1,0 +1,23 @@
+"""Policies of MADDPG: SB3's TD3Policy with a centralized critic (see :class:`CentralizedCriticMixin`)."""
+
+from __future__ import annotations
+
+from stable_baselines3.td3.policies import TD3Policy
+
+from sb3_br.common.centralized import CentralizedCriticMixin
+
+
+class MADDPGPolicy(CentralizedCriticMixin, TD3Policy):
+    """MADDPG policy of agent i: deterministic tanh actor ``μ_i(s_i)`` on its own observation,
+    critic ``Q_i(s_0 … s_{N-1}, a_0 … a_{N-1})`` on every observation and the joint action, and
+    their targets.
+
+    One critic by default (Lowe et al., 2017); ``n_critics=2`` gives clipped double-Q as in TD3.
+    Extra keyword arguments ``obs_dims``, ``action_dims``, ``agent_index`` (the algorithm fills
+    them in); ``net_arch`` defaults to (64, 64); everything else is ``TD3Policy``'s.
+    """
+
+    default_n_critics = 1
+
+
+MlpPolicy = MADDPGPolicy

@@ -1,0 +1,22 @@
+"""Policies of MASAC: SB3's SACPolicy with a centralized critic (see :class:`CentralizedCriticMixin`)."""
+
+from __future__ import annotations
+
+from stable_baselines3.sac.policies import SACPolicy
+
+from sb3_br.common.centralized import CentralizedCriticMixin
+
+
+class MASACPolicy(CentralizedCriticMixin, SACPolicy):
+    """MASAC policy of agent i: squashed Gaussian actor ``π_i(·|s_i)`` on its own observation,
+    twin critics ``Q_i,k(s_0 … s_{N-1}, a_0 … a_{N-1})`` on every observation and the joint
+    action, and their targets.
+
+    Extra keyword arguments ``obs_dims``, ``action_dims``, ``agent_index`` (the algorithm fills
+    them in); ``net_arch`` defaults to (64, 64); everything else is ``SACPolicy``'s.
+    """
+
+    default_n_critics = 2
+
+
+MlpPolicy = MASACPolicy

@@ -1,0 +1,237 @@
+"""rl-zoo style hyperparameter files: loading, validation, ``key:value`` overrides, model kwargs.
+
+A file ``zoo_configs/{algo}.yml`` maps env keys to hyperparameters. An env key is a registered
+env id (``envs.ENV_IDS``), ``default`` (used for an env id without its own entry), or a *config
+variant*: any other name, whose entry names the env it builds with ``env_id`` (the static-goal
+protocol is ``CooperativeCollectionStatic-v0``: ``env_id: CooperativeCollection-v0`` with
+``static_goals: true``), in the way Gym registers ``...Dense-v1`` variants of one task.
+
+Besides the algorithm's own keyword arguments (read off its class and its learner class), an
+entry may hold the zoo's keys: ``n_timesteps``, ``policy``, ``n_envs``, ``noise_type``,
+``noise_std``, ``env_kwargs``, ``eval_env_kwargs`` (applied over ``env_kwargs`` for the
+evaluation env), ``eval_every_episodes``, ``eval_episodes`` and, in variants, ``env_id``.
+Any other key, or a value of the wrong type, is an error naming the key and where it came from.
+"""
+
+from __future__ import annotations
+
+import copy
+import os
+import pathlib
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import yaml
+
+import envs
+from sb3_br.algos import ALGOS
+from sb3_br.common.team import TeamAlgorithm
+from sb3_br.zoo.schema import ZOO_KEYS, describe, eval_kwargs, plain, validate_env_kwargs, validate_hyperparams
+from sb3_br.zoo.utils import ZooError, first_line
+
+CONFIG_DIR = pathlib.Path(__file__).resolve().parents[2] / "zoo_configs"
+DEFAULT_KEY = "default"
+
+# ---------------------------------------------------------------------------- run configuration
+@dataclass
+class RunConfig:
+    """The validated settings of one run: what ``config.yml`` saves and the envs are built from.
+
+    :param algo: registry name (``--algo``)
+    :param env_key: the config key (``--env``): an env id or a config variant
+    :param env_id: the registered env id it builds
+    :param config_file: the YAML file read
+    :param hyperparams: the effective entry (file, then ``-params``, env kwargs merged)
+    """
+
+    algo: str
+    env_key: str
+    env_id: str
+    config_file: pathlib.Path
+    hyperparams: dict[str, Any]
+
+    @property
+    def algo_class(self) -> type[TeamAlgorithm]:
+        """The team class of :attr:`algo`."""
+        return ALGOS[self.algo]
+
+    @property
+    def n_timesteps(self) -> int:
+        """Transitions to train for."""
+        return int(self.hyperparams.get("n_timesteps", 1_000_000))
+
+    @property
+    def n_envs(self) -> int:
+        """Worlds stepped together."""
+        return int(self.hyperparams.get("n_envs", 1))
+
+    @property
+    def env_kwargs(self) -> dict[str, Any]:
+        """Keyword arguments of the training env."""
+        return dict(self.hyperparams.get("env_kwargs", {}))
+
+    @property
+    def eval_env_kwargs(self) -> dict[str, Any]:
+        """Keyword arguments of the evaluation env (``eval_env_kwargs`` over ``env_kwargs``)."""
+        return {**self.env_kwargs, **self.hyperparams.get("eval_env_kwargs", {})}
+
+    def model_kwargs(self, action_dims: list[int], agent_names: list[str]) -> tuple[str, dict[str, Any]]:
+        """``(policy, kwargs)`` for the team's constructor: schedules, noise and kwargs strings built."""
+        kwargs = {k: copy.deepcopy(v) for k, v in self.hyperparams.items() if k not in ZOO_KEYS}
+        policy = str(self.hyperparams.get("policy", "MlpPolicy"))
+        lr = kwargs.get("learning_rate")
+        if isinstance(lr, str):
+            initial = float(lr.split("_", 1)[1])
+            kwargs["learning_rate"] = _LinearSchedule(initial)
+        if isinstance(kwargs.get("train_freq"), list):
+            kwargs["train_freq"] = tuple(kwargs["train_freq"])
+        for key in ("policy_kwargs", "replay_buffer_kwargs"):
+            if isinstance(kwargs.get(key), str):
+                kwargs[key] = eval_kwargs(kwargs[key], key)
+        noise_type = self.hyperparams.get("noise_type")
+        if noise_type is not None:
+            std = float(self.hyperparams["noise_std"])
+            noises = [_make_noise(noise_type, std, d) for d in action_dims]
+            if len(set(action_dims)) == 1:
+                kwargs["action_noise"] = noises[0]  # the team copies it for each agent
+            else:
+                agent_kwargs = kwargs.setdefault("agent_kwargs", {})
+                for name, noise in zip(agent_names, noises):
+                    agent_kwargs.setdefault(name, {})["action_noise"] = noise
+        return policy, kwargs
+
+
+class _LinearSchedule:
+    """rl-zoo's ``lin_<x>``: from ``x`` at the start to 0 at the end (picklable, unlike a closure)."""
+
+    def __init__(self, initial: float) -> None:
+        self.initial = initial
+
+    def __call__(self, progress_remaining: float) -> float:
+        return progress_remaining * self.initial
+
+
+def _make_noise(noise_type: str, std: float, dim: int) -> Any:
+    from stable_baselines3.common.noise import NormalActionNoise, OrnsteinUhlenbeckActionNoise
+
+    cls = NormalActionNoise if noise_type == "normal" else OrnsteinUhlenbeckActionNoise
+    return cls(mean=np.zeros(dim), sigma=std * np.ones(dim))
+
+
+def config_file_for(algo: str, conf_file: str | os.PathLike | None = None) -> pathlib.Path:
+    """The YAML file of ``algo``: ``conf_file`` when given, else ``zoo_configs/{algo}.yml``."""
+    return pathlib.Path(conf_file) if conf_file is not None else CONFIG_DIR / f"{algo}.yml"
+
+
+def read_yaml(path: pathlib.Path) -> dict[str, Any]:
+    """A YAML file whose top level is a mapping; a one-line ``ZooError`` otherwise."""
+    if not path.is_file():
+        raise ZooError(f"config file {path} not found")
+    try:
+        data = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        at = f" (line {mark.line + 1})" if mark is not None else ""
+        raise ZooError(f"{path}: invalid YAML{at}: {getattr(exc, 'problem', None) or exc}") from None
+    if not isinstance(data, dict):
+        raise ZooError(f"{path}: the top level must map env ids to hyperparameters")
+    return data
+
+
+def check_algo(algo: str) -> type[TeamAlgorithm]:
+    """The registered team class of ``algo``; a ``ZooError`` listing the known ones otherwise."""
+    if algo not in ALGOS:
+        raise ZooError(f"unknown algorithm {algo!r}; known algorithms: {', '.join(sorted(ALGOS))}")
+    return ALGOS[algo]
+
+
+def load_run_config(
+    algo: str,
+    env_key: str,
+    conf_file: str | os.PathLike | None = None,
+    hyperparams: dict[str, Any] | None = None,
+    env_kwargs: dict[str, Any] | None = None,
+    eval_env_kwargs: dict[str, Any] | None = None,
+) -> RunConfig:
+    """Read, merge and validate everything a run needs before anything is written.
+
+    :param hyperparams: ``-params`` overrides (over the file's entry)
+    :param env_kwargs: ``--env-kwargs`` overrides (over the entry's ``env_kwargs``)
+    :param eval_env_kwargs: ``--eval-env-kwargs`` overrides (over the entry's ``eval_env_kwargs``)
+    """
+    algo_cls = check_algo(algo)
+    path = config_file_for(algo, conf_file)
+    data = read_yaml(path)
+    if env_key in data and env_key != DEFAULT_KEY:
+        entry = data[env_key]
+        env_id = entry.get("env_id", env_key) if isinstance(entry, dict) else env_key
+        where = f"{path} [{env_key}]"
+        if env_id not in envs.ENV_IDS:
+            hint = "" if "env_id" in (entry or {}) else f"; a config variant needs env_id (one of {sorted(envs.ENV_IDS)})"
+            raise ZooError(f"{where}: unknown env id {env_id!r}{hint}")
+    elif env_key in envs.ENV_IDS:
+        if DEFAULT_KEY not in data:
+            raise ZooError(f"{path}: no hyperparameters for {env_key!r} and no {DEFAULT_KEY!r} entry")
+        entry, env_id, where = data[DEFAULT_KEY], env_key, f"{path} [{DEFAULT_KEY}]"
+    else:
+        variants = sorted(k for k in data if k not in envs.ENV_IDS and k != DEFAULT_KEY)
+        raise ZooError(
+            f"unknown env id {env_key!r}; known ids: {', '.join(sorted(envs.ENV_IDS))}"
+            + (f"; config variants in {path.name}: {', '.join(variants)}" if variants else "")
+        )
+    if not isinstance(entry, dict):
+        raise ZooError(f"{where}: the entry must be a mapping of hyperparameters, got {describe(entry)}")
+    entry = copy.deepcopy(entry)
+    validate_hyperparams(entry, algo_cls, where)
+    if entry.get("env_id", env_id) != env_id:
+        raise ZooError(f"{where}: env_id {entry['env_id']!r} differs from the key's env id {env_id!r}")
+    overrides = dict(hyperparams or {})
+    validate_hyperparams(overrides, algo_cls, "-params")
+    if "env_id" in overrides:
+        raise ZooError("-params: 'env_id' belongs to a config variant; choose the variant with --env")
+    merged = {**entry, **overrides}
+    for key, extra, flag in (("env_kwargs", env_kwargs, "--env-kwargs"), ("eval_env_kwargs", eval_env_kwargs,
+                                                                           "--eval-env-kwargs")):
+        if extra:
+            validate_env_kwargs(extra, flag)
+            merged[key] = {**merged.get(key, {}), **extra}
+    if merged.get("noise_type") is not None and "noise_std" not in merged:
+        raise ZooError(f"{where}: 'noise_type' needs 'noise_std'")
+    return RunConfig(algo=algo, env_key=env_key, env_id=env_id, config_file=path, hyperparams=plain(merged))
+
+
+# ---------------------------------------------------------------------------- environments
+def make_envs(cfg: RunConfig, seed: int, n_envs: int | None = None, n_eval_envs: int = 1) -> tuple[Any, Any, dict]:
+    """Training and evaluation envs of ``cfg`` and the resolved kwargs of both (for ``env_kwargs.yml``).
+
+    The training env is reset with ``seed`` here, so that a static goal layout is drawn from the
+    seed now and handed to the evaluation env: both must show the agents the same goals.
+    """
+    train_kwargs = cfg.env_kwargs
+    try:
+        train_env = envs.make_vec(cfg.env_id, n_envs or cfg.n_envs, **train_kwargs)
+        train_env.reset(seed=seed)
+        eval_kwargs = cfg.eval_env_kwargs
+        if train_env.goals is not None:
+            train_kwargs = {**train_kwargs, "goals": train_env.goals.tolist()}
+            eval_kwargs.setdefault("goals", train_kwargs["goals"])
+        eval_env = envs.make_vec(cfg.env_id, n_eval_envs, **eval_kwargs)
+    except (TypeError, ValueError) as exc:
+        raise ZooError(f"{cfg.config_file} [{cfg.env_key}]: cannot build {cfg.env_id}: {exc}") from None
+    resolved = {"env_id": cfg.env_id, "train": plain(train_kwargs), "eval": plain(eval_kwargs)}
+    return train_env, eval_env, resolved
+
+
+def make_model(cfg: RunConfig, env: Any, seed: int | None, verbose: int, device: str,
+               tensorboard_log: str | None = None) -> TeamAlgorithm:
+    """The team of ``cfg`` on ``env``; a construction error becomes a ``ZooError`` naming the file."""
+    from sb3_br.common.vec_env import as_team_env
+
+    team_env = as_team_env(env)
+    policy, kwargs = cfg.model_kwargs(list(team_env.action_dims), list(team_env.agents))
+    try:
+        return cfg.algo_class(policy, team_env, seed=seed, verbose=verbose, device=device,
+                              tensorboard_log=tensorboard_log, **kwargs)
+    except (TypeError, ValueError, KeyError) as exc:
+        raise ZooError(f"{cfg.config_file} [{cfg.env_key}]: cannot build {cfg.algo}: {first_line(exc)}") from None

@@ -1,0 +1,225 @@
+"""rl-zoo's experiment manager for teams: build everything, then write the run folder, then learn.
+
+Log layout (rl-zoo's)::
+
+    {log_folder}/{algo}/{env_key}_{n}/
+        {env_key}.zip              final model
+        best_model.zip             best evaluation so far
+        evaluations.npz            every evaluation (TeamEvalCallback)
+        rl_model_{steps}_steps.zip checkpoints (--save-freq)
+        command.txt                the command line
+        {env_key}/config.yml       the effective hyperparameters
+        {env_key}/args.yml         the parsed command-line arguments
+        {env_key}/env_kwargs.yml   resolved env kwargs (training and evaluation, static goals included)
+
+Everything that can fail on bad input (config, env, model) is built before the run folder exists,
+and every file is written atomically, so an error never leaves a half-written run behind.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import pathlib
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback
+
+from sb3_br.common.callbacks import TeamEvalCallback
+from sb3_br.common.team import TeamAlgorithm
+from sb3_br.zoo.config import RunConfig, make_envs, make_model
+from sb3_br.zoo.schema import plain
+from sb3_br.zoo.utils import create_run_folder, write_text, write_yaml
+
+# The evaluation env's seed is the run's seed plus this: never one of the training worlds' seeds
+# (world b of the training batch is seeded seed + b).
+EVAL_SEED_OFFSET = 10_000
+# rl-zoo's default evaluation period when the config sets no episode schedule.
+DEFAULT_EVAL_FREQ = 25_000
+
+
+@dataclass
+class TrainOptions:
+    """Command-line options of one training run (rl-zoo's flags).
+
+    :param log_folder: root of the log layout (``-f``)
+    :param seed: seed of the run (``< 0``: drawn at random and recorded in ``args.yml``)
+    :param n_timesteps: overrides the config's ``n_timesteps`` when ``> 0``
+    :param n_envs: overrides the config's ``n_envs``
+    :param eval_freq: evaluate every this many timesteps; ``<= 0`` disables evaluation.
+        ``None``: the config's ``eval_every_episodes`` schedule, else every 25,000 timesteps.
+    :param eval_every_episodes: evaluate after every k-th exploration episode (overrides the config)
+    :param eval_episodes: episodes per evaluation (default: the config's ``eval_episodes``, else 5)
+    :param save_freq: checkpoint every this many timesteps (``<= 0``: none)
+    :param save_path: fixed run folder (the reproduction grid); ``None``: ``{algo}/{env_key}_{n}``
+    """
+
+    log_folder: str = "logs"
+    seed: int = 0
+    n_timesteps: int = -1
+    n_envs: int | None = None
+    eval_freq: int | None = None
+    eval_every_episodes: int | None = None
+    eval_episodes: int | None = None
+    n_eval_envs: int = 1
+    save_freq: int = -1
+    tensorboard_log: str = ""
+    verbose: int = 1
+    device: str = "auto"
+    progress: bool = False
+    log_interval: int = -1
+    save_path: str | None = None
+
+    def resolved_seed(self) -> int:
+        """The seed, drawn once at random when negative (rl-zoo's ``--seed -1``)."""
+        if self.seed < 0:
+            self.seed = int(np.random.SeedSequence().generate_state(1)[0] % (2**31 - 1))
+        return self.seed
+
+
+@dataclass
+class EvalSchedule:
+    """When and how a run evaluates: timesteps between evaluations, every k episodes, episodes each."""
+
+    eval_freq: int
+    eval_every_episodes: int
+    n_eval_episodes: int
+
+    @property
+    def enabled(self) -> bool:
+        """Whether any evaluation trigger is on."""
+        return self.eval_freq > 0 or self.eval_every_episodes > 0
+
+
+def eval_schedule(cfg: RunConfig, opts: TrainOptions) -> EvalSchedule:
+    """Combine the config's protocol (every k-th episode) with rl-zoo's ``--eval-freq``."""
+    hp = cfg.hyperparams
+    episodes = int(opts.eval_episodes or hp.get("eval_episodes", 5))
+    if opts.eval_freq is not None and opts.eval_freq <= 0:
+        return EvalSchedule(0, 0, episodes)
+    every = opts.eval_every_episodes
+    if every is None:
+        # An explicit --eval-freq replaces the config's episode schedule (rl-zoo semantics).
+        every = 0 if opts.eval_freq is not None else int(hp.get("eval_every_episodes", 0))
+    freq = opts.eval_freq if opts.eval_freq is not None else (0 if every > 0 else DEFAULT_EVAL_FREQ)
+    return EvalSchedule(int(freq), int(every), episodes)
+
+
+@dataclass
+class TrainResult:
+    """What a finished run leaves: its folder, model, evaluation callback and wall time."""
+
+    save_path: pathlib.Path
+    model: TeamAlgorithm
+    eval_callback: TeamEvalCallback | None
+    wall_time_s: float
+
+    @property
+    def d_ex(self) -> int:
+        """Successful exploration episodes of the run."""
+        return int(self.model.n_success_episodes)
+
+    @property
+    def d_ev(self) -> int:
+        """Successful evaluation episodes of the run."""
+        return 0 if self.eval_callback is None else int(self.eval_callback.n_eval_successes)
+
+
+class ExperimentManager:
+    """Read the settings, build envs and team, lay out the run folder, train and save (rl-zoo's shape).
+
+    :param cfg: the validated run configuration
+    :param opts: the command-line options
+    :param args_record: the parsed arguments, for ``args.yml``
+    :param command: the command line, for ``command.txt``
+    """
+
+    def __init__(self, cfg: RunConfig, opts: TrainOptions, args_record: dict[str, Any] | None = None,
+                 command: str | None = None) -> None:
+        self.cfg = cfg
+        self.opts = opts
+        self.args_record = dict(args_record or {})
+        self.command = command
+        self.seed = opts.resolved_seed()
+        if opts.n_timesteps > 0:
+            cfg.hyperparams["n_timesteps"] = int(opts.n_timesteps)
+        if opts.n_envs is not None:
+            cfg.hyperparams["n_envs"] = int(opts.n_envs)
+        self.schedule = eval_schedule(cfg, opts)
+        self.save_path: pathlib.Path | None = None
+
+    # ------------------------------------------------------------------ setup
+    def setup(self) -> tuple[TeamAlgorithm, Any]:
+        """Build the envs and the team (may raise ``ZooError``), then create and fill the run folder."""
+        cfg, opts = self.cfg, self.opts
+        train_env, eval_env, resolved_env = make_envs(cfg, self.seed, n_eval_envs=opts.n_eval_envs)
+        tb = os.path.join(opts.tensorboard_log, cfg.env_key) if opts.tensorboard_log else None
+        model = make_model(cfg, train_env, seed=self.seed, verbose=opts.verbose, device=opts.device, tensorboard_log=tb)
+        # Only now, with every input validated, does anything touch the disk.
+        if opts.save_path is not None:
+            self.save_path = pathlib.Path(opts.save_path)
+            self.save_path.mkdir(parents=True, exist_ok=True)
+        else:
+            self.save_path = create_run_folder(os.path.join(opts.log_folder, cfg.algo), cfg.env_key)
+        params_path = self.save_path / cfg.env_key
+        params_path.mkdir(exist_ok=True)
+        write_yaml(params_path / "config.yml", plain(cfg.hyperparams))
+        write_yaml(params_path / "args.yml", plain({**self.args_record, "seed": self.seed}))
+        write_yaml(params_path / "env_kwargs.yml", resolved_env)
+        if self.command:
+            write_text(self.save_path / "command.txt", self.command + "\n")
+        if opts.verbose >= 1:
+            print(f"Log path: {self.save_path}")
+        return model, eval_env
+
+    def callbacks(self, eval_env: Any) -> tuple[list[BaseCallback], TeamEvalCallback | None]:
+        """Checkpoints and evaluation, with periods in timesteps turned into calls (one per B worlds)."""
+        assert self.save_path is not None
+        n_envs = self.cfg.n_envs
+        callbacks: list[BaseCallback] = []
+        if self.opts.save_freq > 0:
+            callbacks.append(CheckpointCallback(save_freq=max(self.opts.save_freq // n_envs, 1),
+                                                save_path=str(self.save_path), name_prefix="rl_model",
+                                                verbose=int(self.opts.verbose >= 2)))
+        eval_callback = None
+        if self.schedule.enabled:
+            eval_callback = TeamEvalCallback(
+                eval_env,
+                n_eval_episodes=self.schedule.n_eval_episodes,
+                eval_freq=max(self.schedule.eval_freq // n_envs, 1) if self.schedule.eval_freq > 0 else 0,
+                eval_every_episodes=self.schedule.eval_every_episodes,
+                log_path=self.save_path,
+                best_model_save_path=self.save_path,
+                deterministic=True,
+                eval_seed=self.seed + EVAL_SEED_OFFSET,
+                verbose=self.opts.verbose,
+            )
+            callbacks.append(eval_callback)
+        return callbacks, eval_callback
+
+    # ------------------------------------------------------------------ run
+    def run(self) -> TrainResult:
+        """Setup, learn (Ctrl-C stops early and still saves, as in rl-zoo), save the final model."""
+        start = time.time()
+        model, eval_env = self.setup()
+        assert self.save_path is not None
+        callbacks, eval_callback = self.callbacks(eval_env)
+        kwargs: dict[str, Any] = {"progress_bar": self.opts.progress}
+        if self.opts.log_interval > -1:
+            kwargs["log_interval"] = self.opts.log_interval or None
+        try:
+            model.learn(self.cfg.n_timesteps, callback=callbacks, **kwargs)
+        except KeyboardInterrupt:
+            print("Interrupted: saving the model as it is.")
+        model.save(self.save_path / self.cfg.env_key)
+        if self.opts.verbose >= 1:
+            print(f"Saved {self.save_path / (self.cfg.env_key + '.zip')}")
+        return TrainResult(self.save_path, model, eval_callback, time.time() - start)
+
+
+def with_hyperparams(cfg: RunConfig, extra: dict[str, Any]) -> RunConfig:
+    """A copy of ``cfg`` with ``extra`` over its hyperparameters (for tuning trials)."""
+    return dataclasses.replace(cfg, hyperparams=plain({**cfg.hyperparams, **extra}))

@@ -1,0 +1,76 @@
+"""Optuna samplers of hyperparameters, one per algorithm (rl-zoo's ``HYPERPARAMS_SAMPLER``).
+
+Unlike rl-zoo's, each sampler returns hyperparameters in the *config's* vocabulary (``noise_type``
+and ``noise_std`` rather than a noise object, ``policy_kwargs`` as a string): a trial goes through
+the same validation and preprocessing as a YAML entry, and the best trial is written back as a
+YAML entry that ``-conf`` reads as it is.
+
+Ranges are centred on the paper's protocol (SPEC §5: lr 0.01, tau 0.01, gamma 0.95, batch 1024,
+(64, 64)), since its low update-to-data ratio makes larger steps more useful than in rl-zoo's
+single-agent defaults.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+NET_ARCHS = {"small": [64, 64], "medium": [128, 128], "big": [256, 256]}
+
+
+def sample_off_policy_params(trial: Any) -> dict[str, Any]:
+    """What every algorithm here shares: learning rate, tau, gamma, batch size and network size."""
+    net_arch = trial.suggest_categorical("net_arch", list(NET_ARCHS))
+    return {
+        "learning_rate": trial.suggest_float("learning_rate", 1e-4, 3e-2, log=True),
+        "tau": trial.suggest_categorical("tau", [0.005, 0.01, 0.02, 0.05]),
+        "gamma": trial.suggest_categorical("gamma", [0.9, 0.95, 0.98, 0.99]),
+        "batch_size": trial.suggest_categorical("batch_size", [128, 256, 512, 1024]),
+        "policy_kwargs": f"dict(net_arch={NET_ARCHS[net_arch]})",
+    }
+
+
+def sample_noise_params(trial: Any) -> dict[str, Any]:
+    """Gaussian exploration noise of the deterministic actors (TD3, MADDPG)."""
+    return {"noise_type": "normal", "noise_std": trial.suggest_float("noise_std", 0.05, 0.5)}
+
+
+def sample_entropy_params(trial: Any) -> dict[str, Any]:
+    """Initial entropy coefficient of the SAC actors (learned from there on)."""
+    alpha0 = trial.suggest_float("ent_coef_init", 0.01, 1.0, log=True)
+    return {"ent_coef": f"auto_{alpha0:.4g}"}
+
+
+def sample_br_params(trial: Any) -> dict[str, Any]:
+    """The best-response model of br-AC: one network (``nature``, Eq. 17) or N-1 (``dyadic``, Eq. 18)."""
+    return {"br_mode": trial.suggest_categorical("br_mode", ["dyadic", "nature"])}
+
+
+def sample_br_td3_params(trial: Any) -> dict[str, Any]:
+    """Sampler for br-TD3."""
+    return {**sample_off_policy_params(trial), **sample_noise_params(trial), **sample_br_params(trial)}
+
+
+def sample_br_sac_params(trial: Any) -> dict[str, Any]:
+    """Sampler for br-SAC."""
+    return {**sample_off_policy_params(trial), **sample_entropy_params(trial), **sample_br_params(trial)}
+
+
+def sample_td3_like_params(trial: Any) -> dict[str, Any]:
+    """Sampler for MADDPG and ITD3."""
+    return {**sample_off_policy_params(trial), **sample_noise_params(trial)}
+
+
+def sample_sac_like_params(trial: Any) -> dict[str, Any]:
+    """Sampler for MASAC and ISAC."""
+    return {**sample_off_policy_params(trial), **sample_entropy_params(trial)}
+
+
+HYPERPARAMS_SAMPLER: dict[str, Callable[[Any], dict[str, Any]]] = {
+    "br_td3": sample_br_td3_params,
+    "br_sac": sample_br_sac_params,
+    "maddpg": sample_td3_like_params,
+    "itd3": sample_td3_like_params,
+    "masac": sample_sac_like_params,
+    "isac": sample_sac_like_params,
+}

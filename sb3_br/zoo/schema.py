@@ -1,0 +1,315 @@
+"""Validation of hyperparameters and env kwargs, and parsing of ``key:value`` overrides.
+
+Every check names the key and where it came from (a file and entry, ``-params``, ``--env-kwargs``):
+unknown keys, keys that belong on the command line, and values of the wrong type are refused
+before anything is built or written.
+"""
+
+from __future__ import annotations
+
+import ast
+import difflib
+import inspect
+import re
+from collections.abc import Callable, Iterable
+from typing import Any
+
+import numpy as np
+
+from envs.vec_env import VecParticleEnv
+from sb3_br.common.team import TeamAlgorithm
+from sb3_br.zoo.utils import ZooError
+
+_NUMBER = r"[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?"
+
+# ---------------------------------------------------------------------------- value checks
+# A check returns None when the value fits and a description of what was expected otherwise.
+Check = Callable[[Any], "str | None"]
+
+
+def _is_int(v: Any) -> bool:
+    return not isinstance(v, bool) and (isinstance(v, int) or (isinstance(v, float) and v.is_integer()))
+
+
+def _is_real(v: Any) -> bool:
+    return not isinstance(v, bool) and isinstance(v, (int, float))
+
+
+def _int(v: Any) -> str | None:
+    return None if _is_int(v) else "an integer"
+
+
+def _pos_int(v: Any) -> str | None:
+    return None if _is_int(v) and v >= 1 else "a positive integer"
+
+
+def _real(v: Any) -> str | None:
+    return None if _is_real(v) else "a number"
+
+
+def _bool(v: Any) -> str | None:
+    return None if isinstance(v, bool) else "true or false"
+
+
+def _str(v: Any) -> str | None:
+    return None if isinstance(v, str) else "a string"
+
+
+def _mapping(v: Any) -> str | None:
+    return None if isinstance(v, dict) else "a mapping"
+
+
+def _anything(v: Any) -> str | None:
+    return None
+
+
+def _choice(*options: str) -> Check:
+    def check(v: Any) -> str | None:
+        return None if v in options else "one of " + ", ".join(repr(o) for o in options)
+
+    return check
+
+
+def _schedule(v: Any) -> str | None:
+    ok = _is_real(v) or (isinstance(v, str) and re.fullmatch(rf"lin_{_NUMBER}", v) is not None)
+    return None if ok else "a number or a linear schedule 'lin_<initial value>'"
+
+
+def _ent_coef(v: Any) -> str | None:
+    ok = _is_real(v) or (isinstance(v, str) and re.fullmatch(rf"auto(_{_NUMBER})?", v) is not None)
+    return None if ok else "a number, 'auto' or 'auto_<initial value>'"
+
+
+def _target_entropy(v: Any) -> str | None:
+    return None if _is_real(v) or v == "auto" else "a number or 'auto'"
+
+
+def _train_freq(v: Any) -> str | None:
+    if _pos_int(v) is None:
+        return None
+    ok = isinstance(v, (list, tuple)) and len(v) == 2 and _pos_int(v[0]) is None and v[1] in ("step", "episode")
+    return None if ok else "a positive integer or [n, 'step' | 'episode']"
+
+
+def _kwargs_expr(v: Any) -> str | None:
+    return None if isinstance(v, (dict, str)) else "a mapping or a string such as \"dict(net_arch=[64, 64])\""
+
+
+ZOO_KEYS: dict[str, Check] = {
+    "n_timesteps": _pos_int,
+    "policy": _str,
+    "n_envs": _pos_int,
+    "noise_type": _choice("normal", "ornstein-uhlenbeck"),
+    "noise_std": _real,
+    "env_kwargs": _mapping,
+    "eval_env_kwargs": _mapping,
+    "eval_every_episodes": _int,
+    "eval_episodes": _pos_int,
+    "env_id": _str,
+}
+
+# Types of common algorithm arguments whose defaults would not tell (None, or several kinds allowed).
+_ALGO_TYPES: dict[str, Check] = {
+    "learning_rate": _schedule,
+    "buffer_size": _pos_int,
+    "learning_starts": _int,
+    "batch_size": _pos_int,
+    "train_freq": _train_freq,
+    "gradient_steps": _int,
+    "gamma": _real,
+    "tau": _real,
+    "policy_kwargs": _kwargs_expr,
+    "replay_buffer_kwargs": _kwargs_expr,
+    "agent_kwargs": _mapping,
+    "ent_coef": _ent_coef,
+    "target_entropy": _target_entropy,
+    "br_mode": _choice("dyadic", "nature"),
+    "cost_estimate": _choice("max", "paper_min"),
+    "policy_delay": _pos_int,
+    "target_policy_noise": _real,
+    "target_noise_clip": _real,
+    "stats_window_size": _pos_int,
+}
+
+# Set on the command line, never in a config (the team takes them itself).
+RESERVED = {
+    "seed": "--seed",
+    "verbose": "--verbose",
+    "device": "--device",
+    "tensorboard_log": "-tb/--tensorboard-log",
+    "action_noise": "noise_type and noise_std",
+    "env": "--env",
+}
+# Arguments the team fills in for each learner (its place in the team), never a hyperparameter.
+_NOT_HYPERPARAMS = {"self", "policy", "env", "_init_setup_model", "action_dims", "agent_index"}
+
+
+def _check_for_default(default: Any) -> Check:
+    if isinstance(default, bool):
+        return _bool
+    if isinstance(default, int):
+        return _int
+    if isinstance(default, float):
+        return _real
+    if isinstance(default, str):
+        return _str
+    return _anything
+
+
+def algo_parameters(algo_cls: type[TeamAlgorithm]) -> dict[str, Check]:
+    """Hyperparameters ``algo_cls`` accepts: its own and its learner's ``__init__`` arguments, typed."""
+    classes: list[type] = list(algo_cls.__mro__)
+    learner = getattr(algo_cls, "learner_class", None)
+    if learner is not None:
+        classes += list(learner.__mro__)
+    checks: dict[str, Check] = {}
+    for klass in classes:
+        init = klass.__dict__.get("__init__")
+        if init is None or klass is object:
+            continue
+        for param in inspect.signature(init).parameters.values():
+            if param.kind not in (param.POSITIONAL_OR_KEYWORD, param.KEYWORD_ONLY):
+                continue
+            if param.name in _NOT_HYPERPARAMS or param.name in RESERVED or param.name in checks:
+                continue
+            default = None if param.default is param.empty else param.default
+            checks[param.name] = _ALGO_TYPES.get(param.name) or _check_for_default(default)
+    return checks
+
+
+def env_parameters() -> dict[str, Check]:
+    """Keyword arguments every particle world accepts (``envs.make_vec``), typed by their defaults."""
+    checks: dict[str, Check] = {}
+    for param in inspect.signature(VecParticleEnv.__init__).parameters.values():
+        if param.name in ("self", "task", "num_envs", "name"):
+            continue
+        checks[param.name] = _pos_int if param.name == "n_agents" else _check_for_default(param.default)
+    return checks
+
+
+def describe(value: Any) -> str:
+    """A value and its type, for error messages."""
+    return f"{value!r} ({type(value).__name__})"
+
+
+def _unknown_key(key: str, known: Iterable[str], where: str) -> ZooError:
+    close = difflib.get_close_matches(key, list(known), n=1)
+    hint = f"; did you mean {close[0]!r}?" if close else ""
+    return ZooError(f"{where}: unknown key {key!r}{hint}")
+
+
+def validate_env_kwargs(kwargs: dict[str, Any], where: str) -> None:
+    """Refuse an unknown env argument or a value of the wrong type, naming it and ``where``."""
+    checks = env_parameters()
+    for key, value in kwargs.items():
+        if key not in checks:
+            raise _unknown_key(key, checks, where)
+        expected = checks[key](value)
+        if expected is not None:
+            raise ZooError(f"{where}: {key!r} must be {expected}, got {describe(value)}")
+
+
+def validate_hyperparams(hyperparams: dict[str, Any], algo_cls: type[TeamAlgorithm], where: str) -> None:
+    """Refuse unknown keys, reserved keys and values of the wrong type, naming the key and ``where``."""
+    checks = {**algo_parameters(algo_cls), **ZOO_KEYS}
+    for key, value in hyperparams.items():
+        if not isinstance(key, str):
+            raise ZooError(f"{where}: keys must be strings, got {describe(key)}")
+        if key in RESERVED:
+            raise ZooError(f"{where}: {key!r} is not a hyperparameter; set it with {RESERVED[key]}")
+        if key not in checks:
+            raise _unknown_key(key, checks, where)
+        expected = checks[key](value)
+        if expected is not None:
+            raise ZooError(f"{where}: {key!r} must be {expected}, got {describe(value)}")
+        if key in ("policy_kwargs", "replay_buffer_kwargs") and isinstance(value, str):
+            eval_kwargs(value, f"{where}: {key!r}")
+        if key in ("env_kwargs", "eval_env_kwargs"):
+            validate_env_kwargs(value, f"{where}: {key}")
+    if hyperparams.get("noise_type") is not None and "noise_std" not in hyperparams:
+        raise ZooError(f"{where}: 'noise_type' needs 'noise_std'")
+
+
+# ---------------------------------------------------------------------------- key:value overrides
+def parse_value(text: str) -> Any:
+    """A command-line value: a Python literal (``0.01``, ``[5, 'episode']``, ``True``), else a bare string.
+
+    ``ValueError`` when it looks like a literal (starts with a bracket or quote) but is not one.
+    """
+    try:
+        return ast.literal_eval(text)
+    except (ValueError, SyntaxError, TypeError, MemoryError, RecursionError):
+        pass
+    word = text.strip()
+    if word.lower() in ("true", "false"):
+        return word.lower() == "true"
+    if word.lower() in ("none", "null"):
+        return None
+    if word[:1] in "[({'\"":
+        raise ValueError(f"{text!r} is not a valid literal")
+    return word
+
+
+def parse_key_values(items: Iterable[str] | None, flag: str) -> dict[str, Any]:
+    """Parse ``key:value`` items of ``flag`` (rl-zoo's ``StoreDict``), one ``ZooError`` per malformed item."""
+    result: dict[str, Any] = {}
+    for item in items or []:
+        key, sep, text = item.partition(":")
+        key = key.strip()
+        if not sep or not key.isidentifier() or not text.strip():
+            raise ZooError(f"{flag}: malformed item {item!r}, expected key:value (e.g. learning_rate:0.001)")
+        try:
+            result[key] = parse_value(text)
+        except ValueError as exc:
+            raise ZooError(f"{flag}: malformed item {item!r}: {exc}") from None
+    return result
+
+
+_EVAL_NAMES = {"dict": dict, "list": list, "tuple": tuple}
+
+
+def eval_kwargs(text: str, where: str) -> dict[str, Any]:
+    """Evaluate a kwargs string such as ``"dict(net_arch=[64, 64], activation_fn=nn.Tanh)"``.
+
+    Only literals, ``dict``/``list``/``tuple`` calls and ``nn.*``/``th.nn.*`` names are allowed: a
+    config is data, so it cannot run code.
+    """
+    import torch as th
+    from torch import nn
+
+    try:
+        tree = ast.parse(text, mode="eval")
+    except SyntaxError:
+        raise ZooError(f"{where}: {text!r} is not a valid expression") from None
+    names: dict[str, Any] = {**_EVAL_NAMES, "nn": nn, "th": th}
+    for node in ast.walk(tree):
+        allowed = isinstance(
+            node, (ast.Expression, ast.Dict, ast.List, ast.Tuple, ast.Constant, ast.keyword, ast.Load,
+                   ast.UnaryOp, ast.USub, ast.UAdd)
+        ) or (isinstance(node, ast.Call) and isinstance(node.func, ast.Name) and node.func.id in _EVAL_NAMES)
+        if isinstance(node, ast.Name):
+            allowed = node.id in names
+        if isinstance(node, ast.Attribute):
+            allowed = not node.attr.startswith("_")
+        if not allowed:
+            raise ZooError(f"{where}: {text!r} may only hold literals, dict(...) and nn.* names")
+    try:
+        value = eval(compile(tree, "<config>", "eval"), {"__builtins__": {}}, names)
+    except Exception as exc:
+        raise ZooError(f"{where}: cannot evaluate {text!r}: {exc}") from None
+    if not isinstance(value, dict):
+        raise ZooError(f"{where}: {text!r} must evaluate to a dict, got {type(value).__name__}")
+    return value
+
+
+def plain(value: Any) -> Any:
+    """``value`` with tuples as lists and numpy scalars/arrays as Python types (YAML-safe)."""
+    if isinstance(value, dict):
+        return {str(k): plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [plain(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return plain(value.tolist())
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
