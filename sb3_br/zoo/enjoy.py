@@ -87,7 +87,8 @@ def enjoy(opts: EnjoyOptions) -> list[dict[str, Any]]:
         raise ZooError(f"-n/--n-timesteps must be at least 1, got {opts.n_timesteps}")
     env = envs.make(env_id, render_mode="rgb_array" if opts.gif else None, **kwargs)
     model = algo_cls.load(path, device=opts.device)
-    print(f"Loaded {path} ({env_id}, {kwargs})")
+    shown = {k: v for k, v in kwargs.items() if k != "goals"}  # the layout itself is long and not telling
+    print(f"Loaded {path} ({env_id}, {shown}{', static goal layout of the run' if 'goals' in kwargs else ''})")
 
     frames: list[np.ndarray] = []
     episodes: list[dict[str, Any]] = []

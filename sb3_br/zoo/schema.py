@@ -140,8 +140,12 @@ RESERVED = {
     "action_noise": "noise_type and noise_std",
     "env": "--env",
 }
-# Arguments the team fills in for each learner (its place in the team), never a hyperparameter.
-_NOT_HYPERPARAMS = {"self", "policy", "env", "_init_setup_model", "action_dims", "agent_index"}
+# Arguments the team fills in for each learner (its place in the team) and the ones SB3's
+# subclasses pass to their base class (capabilities, classes): never a hyperparameter in a file.
+_NOT_HYPERPARAMS = {
+    "self", "policy", "env", "_init_setup_model", "action_dims", "agent_index", "obs_dims", "monitor_wrapper",
+    "sde_support", "supported_action_spaces", "support_multi_env", "replay_buffer_class",
+}  # fmt: skip
 
 
 def _check_for_default(default: Any) -> Check:

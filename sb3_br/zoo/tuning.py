@@ -91,17 +91,19 @@ def open_storage(url: str) -> Any:
             raise ZooError(f"cannot open storage {url!r}: folder {pathlib.Path(path).resolve().parent} does not exist")
         # Wait for a writer instead of failing with "database is locked" when workers share the file.
         engine_kwargs = {"connect_args": {"timeout": 60}}
-    last: Exception | None = None
+    from sqlalchemy.exc import IntegrityError, OperationalError
+
     for attempt in range(6):
         try:
             return optuna.storages.RDBStorage(url, engine_kwargs=engine_kwargs)
-        except ImportError as exc:  # a driver that is not installed (psycopg2, pymysql)
-            raise ZooError(f"cannot open storage {url!r}: {first_line(exc)}") from None
-        except Exception as exc:
+        except (IntegrityError, OperationalError) as exc:
             # Two workers creating one fresh SQLite file race on its schema: the loser retries.
-            last = exc
+            if attempt == 5:
+                raise ZooError(f"cannot open storage {url!r}: {first_line(exc)}") from None
             time.sleep(0.1 * (attempt + 1))
-    raise ZooError(f"cannot open storage {url!r}: {first_line(last) if last else 'unknown error'}")
+        except Exception as exc:  # a bad URL, an unknown dialect, a driver that is not installed
+            raise ZooError(f"cannot open storage {url!r}: {first_line(exc)}") from None
+    raise AssertionError("unreachable")
 
 
 def _sampler(optuna: Any, name: str, seed: int, n_startup_trials: int) -> Any:

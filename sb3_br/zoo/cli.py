@@ -1,0 +1,231 @@
+"""The ``sb3-br`` command line (also ``python -m sb3_br.zoo``), with rl-zoo's flags.
+
+    sb3-br train --algo br_td3 --env CooperativeCollection-v0 --seed 0 [-n N] [-params key:value ...]
+    sb3-br train --algo br_td3 --env CooperativeCollection-v0 -optimize --n-trials 20 --storage study.log
+    sb3-br enjoy --algo br_td3 --env CooperativeCollection-v0 -f logs [--exp-id 0] [--load-best] [--gif out.gif]
+    sb3-br plot --algos br_td3 br_sac --env CooperativeCollection-v0 -f logs -o curves.png
+    sb3-br reproduce -f reproduction [--algos ...] [--seeds 0 1 ...] [--budget 0.001] [--n-jobs 2]
+
+A user error (unknown algorithm or env id, malformed ``key:value``, bad config key or value, a
+storage that cannot be opened) prints one line on stderr and exits with status 2, before anything
+is written to the log folder.
+"""
+
+from __future__ import annotations
+
+import argparse
+import shlex
+import sys
+from collections.abc import Sequence
+from typing import Any, NoReturn
+
+from sb3_br.zoo.utils import ZooError
+
+PROG = "sb3-br"
+
+
+class _Parser(argparse.ArgumentParser):
+    """An ``ArgumentParser`` whose errors are one line on stderr and exit status 2."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def _add_kwargs_flags(p: argparse.ArgumentParser) -> None:
+    p.add_argument("-params", "--hyperparams", nargs="+", metavar="KEY:VALUE",
+                   help="override hyperparameters, e.g. learning_rate:0.001 train_freq:[5,'episode']")
+    p.add_argument("--env-kwargs", nargs="+", metavar="KEY:VALUE", help="override env kwargs, e.g. max_cycles:50")
+    p.add_argument("--eval-env-kwargs", nargs="+", metavar="KEY:VALUE",
+                   help="override the evaluation env's kwargs (over --env-kwargs)")
+
+
+def _train_parser(sub: Any) -> None:
+    p = sub.add_parser("train", help="train a team (or tune it with -optimize)")
+    p.add_argument("--algo", default="br_td3", help="algorithm (sb3_br.algos.ALGOS)")
+    p.add_argument("--env", default="CooperativeCollection-v0", help="env id or config variant")
+    p.add_argument("-conf", "--conf-file", default=None, help="YAML file instead of zoo_configs/{algo}.yml")
+    p.add_argument("-f", "--log-folder", default="logs", help="log folder")
+    p.add_argument("-tb", "--tensorboard-log", default="", help="TensorBoard log folder")
+    p.add_argument("-n", "--n-timesteps", type=int, default=-1, help="override the number of timesteps")
+    p.add_argument("--n-envs", type=int, default=None, help="override the number of worlds stepped together")
+    p.add_argument("--seed", type=int, default=-1, help="random seed (-1: drawn at random)")
+    p.add_argument("--eval-freq", type=int, default=None,
+                   help="evaluate every n timesteps (<= 0: no evaluation; default: the config's episode schedule)")
+    p.add_argument("--eval-every-episodes", type=int, default=None, help="evaluate after every k-th episode")
+    p.add_argument("--eval-episodes", type=int, default=None, help="episodes per evaluation")
+    p.add_argument("--n-eval-envs", type=int, default=1, help="worlds of the evaluation env")
+    p.add_argument("--save-freq", type=int, default=-1, help="checkpoint every n timesteps (<= 0: none)")
+    p.add_argument("--log-interval", type=int, default=-1, help="dump logs every n episodes (-1: default)")
+    p.add_argument("--num-threads", type=int, default=-1, help="torch threads (-1: default)")
+    p.add_argument("--device", default="auto", help="torch device (cpu, cuda, auto)")
+    p.add_argument("--verbose", type=int, default=1, help="0: quiet, 1: info")
+    p.add_argument("-P", "--progress", action="store_true", help="show a progress bar")
+    _add_kwargs_flags(p)
+    t = p.add_argument_group("hyperparameter optimization (Optuna)")
+    t.add_argument("-optimize", "--optimize-hyperparameters", action="store_true", help="run a hyperparameter search")
+    t.add_argument("--n-trials", type=int, default=10, help="trials of this call (split over --n-jobs workers)")
+    t.add_argument("--max-total-trials", type=int, default=None, help="cap on the study's trials, all workers")
+    t.add_argument("--n-jobs", type=int, default=1, help="local worker processes on the storage")
+    t.add_argument("--sampler", default="tpe", choices=["tpe", "random"])
+    t.add_argument("--pruner", default="median", choices=["median", "halving", "none"])
+    t.add_argument("--n-startup-trials", type=int, default=10, help="trials before the sampler and pruner act")
+    t.add_argument("--n-evaluations", type=int, default=None, help="evaluations per trial (default: one per 100k steps)")
+    t.add_argument("--storage", default=None,
+                   help="RDB URL (sqlite:///x.db, postgresql://...) or journal file (*.log); default {log_folder}/optuna.db")
+    t.add_argument("--study-name", default=None, help="study name (default {algo}_{env})")
+    t.add_argument("--optimization-log-path", default=None, help="folder for each trial's evaluations and best model")
+    p.set_defaults(func=_train)
+
+
+def _enjoy_parser(sub: Any) -> None:
+    p = sub.add_parser("enjoy", help="replay a trained team: print episodes, optionally save a GIF")
+    p.add_argument("--algo", default="br_td3")
+    p.add_argument("--env", default="CooperativeCollection-v0")
+    p.add_argument("-f", "--log-folder", default="logs")
+    p.add_argument("--exp-id", type=int, default=0, help="run number (0: latest)")
+    p.add_argument("--load-best", action="store_true", help="load best_model.zip")
+    p.add_argument("--load-checkpoint", type=int, default=None, help="load rl_model_{N}_steps.zip")
+    p.add_argument("-n", "--n-timesteps", type=int, default=1000, help="steps to play")
+    p.add_argument("--gif", default=None, metavar="PATH", help="save the played frames as a GIF")
+    p.add_argument("--stochastic", action="store_true", help="sample actions instead of greedy ones")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--device", default="auto")
+    p.add_argument("--env-kwargs", nargs="+", metavar="KEY:VALUE", help="override the evaluation env kwargs")
+    p.set_defaults(func=_enjoy)
+
+
+def _plot_parser(sub: Any) -> None:
+    p = sub.add_parser("plot", help="learning curves from evaluations.npz as PNG")
+    p.add_argument("--algos", nargs="+", required=True)
+    p.add_argument("--env", default="CooperativeCollection-v0")
+    p.add_argument("-f", "--log-folder", default="logs")
+    p.add_argument("-o", "--output", default="curves.png")
+    p.add_argument("--metric", default="reward", choices=["reward", "success"])
+    p.set_defaults(func=_plot)
+
+
+def _reproduce_parser(sub: Any) -> None:
+    p = sub.add_parser("reproduce", help="the paper's grid: Table 1 and Figure 3 (resumable)")
+    p.add_argument("-f", "--folder", default="reproduction", help="output folder")
+    p.add_argument("--algos", nargs="+", default=None,
+                   help="columns: maddpg masac br_td3-d br_td3-n br_sac-d br_sac-n (default), itd3, isac, or any algo")
+    p.add_argument("--seeds", nargs="+", type=int, default=None, help="seeds (default 0..7)")
+    p.add_argument("--n-seeds", type=int, default=None, help="seeds 0..n-1 (instead of --seeds)")
+    p.add_argument("--goals", nargs="+", default=None, help="goal settings: random static (default both)")
+    p.add_argument("--budget", type=float, default=1.0, help="scale factor on n_timesteps, e.g. 0.001")
+    p.add_argument("--n-jobs", type=int, default=1, help="runs in parallel (local processes)")
+    p.add_argument("--n-envs", type=int, default=None, help="override the number of worlds per run")
+    p.add_argument("--device", default="auto")
+    _add_kwargs_flags(p)
+    p.set_defaults(func=_reproduce)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The parser of every subcommand."""
+    parser = _Parser(prog=PROG, description="rl-zoo style training, tuning and reproduction of br-AC teams.")
+    sub = parser.add_subparsers(dest="command", parser_class=_Parser)
+    for add in (_train_parser, _enjoy_parser, _plot_parser, _reproduce_parser):
+        add(sub)
+    return parser
+
+
+def _positive(name: str, value: int | None) -> None:
+    if value is not None and value < 1:
+        raise ZooError(f"{name} must be at least 1, got {value}")
+
+
+def _train(args: argparse.Namespace, argv: Sequence[str]) -> int:
+    from sb3_br.zoo.config import load_run_config
+    from sb3_br.zoo.exp_manager import ExperimentManager, TrainOptions
+    from sb3_br.zoo.schema import parse_key_values
+
+    _positive("--n-envs", args.n_envs)
+    _positive("--n-eval-envs", args.n_eval_envs)
+    _positive("--eval-episodes", args.eval_episodes)
+    cfg = load_run_config(
+        args.algo, args.env, args.conf_file,
+        parse_key_values(args.hyperparams, "-params"),
+        parse_key_values(args.env_kwargs, "--env-kwargs"),
+        parse_key_values(args.eval_env_kwargs, "--eval-env-kwargs"),
+    )  # fmt: skip
+    if args.num_threads > 0:
+        import torch as th
+
+        th.set_num_threads(args.num_threads)
+    opts = TrainOptions(
+        log_folder=args.log_folder, seed=args.seed, n_timesteps=args.n_timesteps, n_envs=args.n_envs,
+        eval_freq=args.eval_freq, eval_every_episodes=args.eval_every_episodes, eval_episodes=args.eval_episodes,
+        n_eval_envs=args.n_eval_envs, save_freq=args.save_freq, tensorboard_log=args.tensorboard_log,
+        verbose=args.verbose, device=args.device, progress=args.progress, log_interval=args.log_interval,
+    )  # fmt: skip
+    if args.optimize_hyperparameters:
+        from sb3_br.zoo.tuning import TuneOptions, hyperparameters_optimization
+
+        tune = TuneOptions(
+            n_trials=args.n_trials, max_total_trials=args.max_total_trials, n_jobs=args.n_jobs, sampler=args.sampler,
+            pruner=args.pruner, n_startup_trials=args.n_startup_trials, n_evaluations=args.n_evaluations,
+            storage=args.storage, study_name=args.study_name, optimization_log_path=args.optimization_log_path,
+        )  # fmt: skip
+        hyperparameters_optimization(cfg, opts, tune)
+        return 0
+    record = {k: v for k, v in vars(args).items() if k != "func"}
+    ExperimentManager(cfg, opts, args_record=record, command=f"{PROG} {shlex.join(argv)}").run()
+    return 0
+
+
+def _enjoy(args: argparse.Namespace, argv: Sequence[str]) -> int:
+    from sb3_br.zoo.enjoy import EnjoyOptions, enjoy
+    from sb3_br.zoo.schema import parse_key_values
+
+    enjoy(EnjoyOptions(
+        algo=args.algo, env=args.env, log_folder=args.log_folder, exp_id=args.exp_id, load_best=args.load_best,
+        load_checkpoint=args.load_checkpoint, n_timesteps=args.n_timesteps, gif=args.gif, stochastic=args.stochastic,
+        seed=args.seed, env_kwargs=parse_key_values(args.env_kwargs, "--env-kwargs"), device=args.device,
+    ))  # fmt: skip
+    return 0
+
+
+def _plot(args: argparse.Namespace, argv: Sequence[str]) -> int:
+    from sb3_br.zoo.plots import plot_learning_curves
+
+    plot_learning_curves(args.algos, args.env, args.log_folder, args.output, args.metric)
+    return 0
+
+
+def _reproduce(args: argparse.Namespace, argv: Sequence[str]) -> int:
+    from sb3_br.zoo.reproduce import ReproduceOptions, reproduce
+    from sb3_br.zoo.schema import parse_key_values
+
+    if args.seeds is not None and args.n_seeds is not None:
+        raise ZooError("give --seeds or --n-seeds, not both")
+    _positive("--n-seeds", args.n_seeds)
+    opts = ReproduceOptions(out=args.folder, budget=args.budget, n_jobs=args.n_jobs, n_envs=args.n_envs,
+                            device=args.device,
+                            hyperparams=parse_key_values(args.hyperparams, "-params"),
+                            env_kwargs=parse_key_values(args.env_kwargs, "--env-kwargs"),
+                            eval_env_kwargs=parse_key_values(args.eval_env_kwargs, "--eval-env-kwargs"))
+    if args.algos:
+        opts.algos = list(args.algos)
+    if args.seeds is not None:
+        opts.seeds = list(args.seeds)
+    elif args.n_seeds is not None:
+        opts.seeds = list(range(args.n_seeds))
+    if args.goals:
+        opts.goals = list(args.goals)
+    reproduce(opts)
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the command line; returns the exit status (2 for a user error, printed on one line)."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.command is None:
+        parser.print_help(sys.stderr)
+        return 2
+    try:
+        return int(args.func(args, argv))
+    except ZooError as exc:
+        print(f"{PROG} {args.command}: error: {exc}", file=sys.stderr)
+        return 2

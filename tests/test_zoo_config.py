@@ -1,0 +1,166 @@
+"""The zoo's configs and their plumbing: the shipped YAML files hold the paper's protocol (SPEC §5),
+``key:value`` parsing, kwargs strings that cannot run code, model kwargs, and Figure 3's smoothing."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy import stats
+from scipy.signal import savgol_filter
+from stable_baselines3.common.noise import NormalActionNoise
+
+from sb3_br.algos import ALGOS
+from sb3_br.zoo.config import CONFIG_DIR, load_run_config, make_envs, make_model, read_yaml
+from sb3_br.zoo.plots import mean_and_band, smooth
+from sb3_br.zoo.schema import eval_kwargs, parse_key_values, parse_value
+from sb3_br.zoo.utils import ZooError
+
+CONFIG_ALGOS = ["br_td3", "br_sac", "maddpg", "masac", "itd3", "isac"]
+PROTOCOL = {
+    "n_timesteps": 1_000_000, "n_envs": 1, "policy": "MlpPolicy", "train_freq": [5, "episode"], "gradient_steps": 5,
+    "batch_size": 1024, "buffer_size": 200_000, "gamma": 0.95, "tau": 0.01, "learning_rate": 0.01,
+    "policy_kwargs": "dict(net_arch=[64, 64])", "eval_every_episodes": 10, "eval_episodes": 1,
+    "eval_env_kwargs": {"max_cycles": 100}, "learning_starts": 1024,
+}  # fmt: skip
+
+
+def test_one_config_file_per_algorithm():
+    assert sorted(p.stem for p in CONFIG_DIR.glob("*.yml")) == sorted(CONFIG_ALGOS)
+    assert set(CONFIG_ALGOS) <= set(ALGOS)
+
+
+@pytest.mark.parametrize("algo", CONFIG_ALGOS)
+@pytest.mark.parametrize(("env_key", "static"), [("CooperativeCollection-v0", False),
+                                                 ("CooperativeCollectionStatic-v0", True)])
+def test_config_holds_the_paper_protocol(algo, env_key, static):
+    cfg = load_run_config(algo, env_key)  # validates every key against the algorithm
+    hp = cfg.hyperparams
+    assert {k: hp[k] for k in PROTOCOL} == PROTOCOL
+    assert cfg.env_id == "CooperativeCollection-v0"
+    assert cfg.env_kwargs == {"n_agents": 3, "max_cycles": 200, "static_goals": static}
+    assert cfg.eval_env_kwargs["max_cycles"] == 100 and cfg.eval_env_kwargs["static_goals"] is static
+    if algo.endswith("sac"):
+        assert hp["ent_coef"] == "auto_0.2" and "noise_type" not in hp
+    else:
+        assert hp["noise_type"] == "normal" and hp["noise_std"] > 0
+    assert (hp.get("br_mode") == "dyadic") == algo.startswith("br_")
+
+
+def test_default_entry_serves_other_env_ids():
+    cfg = load_run_config("br_td3", "CooperativeNavigation-v0")
+    assert cfg.env_id == "CooperativeNavigation-v0" and cfg.n_timesteps == 1_000_000
+
+
+def test_overrides_merge_over_the_file():
+    cfg = load_run_config("br_sac", "CooperativeCollectionStatic-v0", hyperparams={"batch_size": 64},
+                          env_kwargs={"max_cycles": 50}, eval_env_kwargs={"goal_radius": 0.1})
+    assert cfg.hyperparams["batch_size"] == 64
+    assert cfg.env_kwargs == {"n_agents": 3, "max_cycles": 50, "static_goals": True}
+    assert cfg.eval_env_kwargs == {"n_agents": 3, "max_cycles": 100, "static_goals": True, "goal_radius": 0.1}
+
+
+def test_static_goals_are_shared_with_the_evaluation_env():
+    cfg = load_run_config("br_td3", "CooperativeCollectionStatic-v0")
+    train, evaluation, resolved = make_envs(cfg, seed=5)
+    assert np.array_equal(train.goals, evaluation.goals)
+    assert resolved["eval"]["goals"] == train.goals.tolist() and evaluation.max_cycles == 100
+    other, _, _ = make_envs(cfg, seed=6)
+    assert not np.array_equal(other.goals, train.goals)  # drawn from the seed
+    random_cfg = load_run_config("br_td3", "CooperativeCollection-v0")
+    _, random_eval, resolved = make_envs(random_cfg, seed=5)
+    assert random_eval.goals is None and "goals" not in resolved["eval"]
+
+
+def test_model_kwargs_build_noise_schedules_and_policy_kwargs():
+    cfg = load_run_config("br_td3", "CooperativeCollection-v0",
+                          hyperparams={"learning_rate": "lin_0.003", "policy_kwargs": "dict(net_arch=[32, 16])"})
+    policy, kwargs = cfg.model_kwargs([2, 2, 2], ["agent_0", "agent_1", "agent_2"])
+    assert policy == "MlpPolicy" and kwargs["train_freq"] == (5, "episode")
+    assert kwargs["learning_rate"](1.0) == pytest.approx(0.003) and kwargs["learning_rate"](0.5) == pytest.approx(0.0015)
+    assert isinstance(kwargs["action_noise"], NormalActionNoise)
+    assert np.allclose(kwargs["action_noise"]._sigma, [0.1, 0.1])
+    assert kwargs["policy_kwargs"] == {"net_arch": [32, 16]}
+    assert not {"n_timesteps", "env_kwargs", "noise_type", "eval_episodes"} & set(kwargs)
+    train, _, _ = make_envs(cfg, seed=0)
+    model = make_model(cfg, train, seed=0, verbose=0, device="cpu")
+    learner = model.agents["agent_1"]
+    assert learner.gamma == 0.95 and learner.batch_size == 1024 and learner.train_freq.unit.value == "episode"
+    assert learner.action_noise is not model.agents["agent_0"].action_noise  # one process per agent
+
+
+@pytest.mark.parametrize(
+    ("text", "value"),
+    [("0.001", 0.001), ("1e-3", 1e-3), ("64", 64), ("[5, 'episode']", [5, "episode"]), ("(5, 'step')", (5, "step")),
+     ("True", True), ("false", False), ("none", None), ("normal", "normal"), ("lin_0.01", "lin_0.01"),
+     ("dict(net_arch=[64, 64])", "dict(net_arch=[64, 64])"), ("{'max_cycles': 10}", {"max_cycles": 10})],
+)
+def test_parse_value(text, value):
+    assert parse_value(text) == value
+
+
+@pytest.mark.parametrize("item", ["batch_size", ":3", "batch_size:", "1x:3", "train_freq:[5,", "noise_type:'normal"])
+def test_malformed_items(item):
+    with pytest.raises(ZooError, match="malformed item"):
+        parse_key_values([item], "-params")
+
+
+def test_key_value_with_colons_in_the_value():
+    assert parse_key_values(["ent_coef:auto_0.1", "x:{'a': 1}"], "-params") == {"ent_coef": "auto_0.1", "x": {"a": 1}}
+
+
+def test_kwargs_strings_cannot_run_code():
+    from torch import nn
+
+    assert eval_kwargs("dict(net_arch=[64, 64], activation_fn=nn.Tanh)", "k") == {"net_arch": [64, 64],
+                                                                                  "activation_fn": nn.Tanh}
+    for text in ("__import__('os').system('true')", "open('x')", "dict(a=nn.__class__)", "[1, 2]", "dict(a="):
+        with pytest.raises(ZooError):
+            eval_kwargs(text, "policy_kwargs")
+
+
+def test_yaml_mistakes_name_the_file_and_key(tmp_path):
+    bad = tmp_path / "x.yml"
+    for text, message in [
+        ("CooperativeCollection-v0:\n  train_freq: [5, epsiode]\n", "'train_freq' must be"),
+        ("CooperativeCollection-v0:\n  gamma: high\n", "'gamma' must be a number"),
+        ("CooperativeCollection-v0:\n  br_mode: both\n", "'br_mode' must be one of 'dyadic', 'nature'"),
+        ("CooperativeCollection-v0:\n  ent_coef: auto_x\n", "'ent_coef' must be"),
+        ("CooperativeCollection-v0:\n  noise_type: normal\n", "'noise_type' needs 'noise_std'"),
+        ("CooperativeCollection-v0:\n  policy_kwargs: \"open('x')\"\n", "may only hold literals"),
+        ("MyVariant-v0:\n  n_timesteps: 10\n", "a config variant needs env_id"),
+        ("- 1\n- 2\n", "the top level must map env ids"),
+        ("CooperativeCollection-v0: 3\n", "the entry must be a mapping"),
+    ]:
+        bad.write_text(text)
+        env_key = "MyVariant-v0" if "MyVariant" in text else "CooperativeCollection-v0"
+        with pytest.raises(ZooError, match=r"x\.yml") as info:
+            load_run_config("br_sac" if "ent_coef" in text else "br_td3", env_key, conf_file=bad)
+        assert message in str(info.value)
+    assert read_yaml(CONFIG_DIR / "br_td3.yml")["default"]["gamma"] == 0.95
+
+
+def test_variants_work_from_any_file(tmp_path):
+    conf = tmp_path / "v.yml"
+    conf.write_text("Tiny-v0:\n  env_id: CooperativeNavigation-v0\n  n_timesteps: 10\n  env_kwargs: {n_agents: 2}\n")
+    cfg = load_run_config("itd3", "Tiny-v0", conf_file=conf)
+    assert (cfg.env_id, cfg.n_timesteps, cfg.env_kwargs) == ("CooperativeNavigation-v0", 10, {"n_agents": 2})
+
+
+def test_smoothing_is_savgol_31_3_and_shrinks_to_fit():
+    rng = np.random.default_rng(0)
+    y = rng.normal(size=100)
+    smoothed, window = smooth(y)
+    assert window == 31 and np.allclose(smoothed, savgol_filter(y, 31, 3))
+    assert smooth(y[:10])[1] == 9 and smooth(y[:9])[1] == 9 and smooth(y[:4])[1] == 3
+    flat, window = smooth(y[:2])
+    assert window == 1 and np.array_equal(flat, y[:2])
+
+
+def test_band_is_a_70_percent_t_interval_of_the_mean():
+    curves = [np.array([1.0, 2.0]), np.array([3.0, 4.0]), np.array([5.0, 9.0, 7.0])]
+    mean, low, high = mean_and_band(curves)
+    assert np.allclose(mean, [3.0, 5.0])  # cut to the shortest run
+    half = stats.t.ppf(0.85, 2) * np.std([1.0, 3.0, 5.0], ddof=1) / np.sqrt(3)
+    assert np.allclose([low[0], high[0]], [3.0 - half, 3.0 + half])
+    one = mean_and_band([np.array([1.0, 2.0])])
+    assert np.array_equal(one[1], one[0]) and np.array_equal(one[2], one[0])

@@ -1,0 +1,80 @@
+"""``sb3-br train -optimize``: Optuna on a journal file and on one SQLite file shared by workers."""
+
+from __future__ import annotations
+
+import csv
+import pathlib
+
+import optuna
+import pytest
+import yaml
+from zoo_helpers import TINY_ENV, call_main, popen_cli, run_cli
+
+from sb3_br.algos import ALGOS
+from sb3_br.zoo.config import load_run_config
+from sb3_br.zoo.hyperparams_opt import HYPERPARAMS_SAMPLER
+from sb3_br.zoo.schema import validate_hyperparams
+
+# 200 steps, two pruning evaluations, no pruner: every trial must complete.
+TUNE = ["train", "--algo", "br_td3", "--env", "CooperativeCollection-v0", "-n", "200", "-f", "logs", "-optimize",
+        "--n-evaluations", "2", "--pruner", "none", "--sampler", "random", *TINY_ENV,
+        "-params", "learning_starts:50", "buffer_size:1000", "gradient_steps:1"]
+
+
+def _states(storage: str, study_name: str) -> list[str]:
+    study = optuna.load_study(study_name=study_name, storage=storage)
+    return [t.state.name for t in study.trials]
+
+
+def test_optimize_on_a_journal_file_finishes_both_trials(tmp_path: pathlib.Path):
+    proc = run_cli([*TUNE, "--n-trials", "2", "--seed", "0", "--storage", "study.log", "--study-name", "s"], tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    storage = optuna.storages.JournalStorage(optuna.storages.journal.JournalFileBackend(str(tmp_path / "study.log")))
+    study = optuna.load_study(study_name="s", storage=storage)
+    assert [t.state.name for t in study.trials] == ["COMPLETE", "COMPLETE"]
+    assert all(len(t.intermediate_values) == 2 for t in study.trials)  # reported at each evaluation
+    # The report: every trial in the CSV, the best one as a config entry that the zoo reads back.
+    (report,) = (tmp_path / "logs" / "br_td3").glob("report_CooperativeCollection-v0_2-trials-200-random-none_*.csv")
+    rows = list(csv.DictReader(report.open()))
+    assert [r["state"] for r in rows] == ["COMPLETE", "COMPLETE"]
+    assert {"params_learning_rate", "params_br_mode", "params_noise_std"} <= set(rows[0])
+    best_yml = report.with_name(report.stem + "_best.yml")
+    best = yaml.safe_load(best_yml.read_text())["CooperativeCollection-v0"]
+    best_trial = max(study.trials, key=lambda t: t.value)
+    assert best["learning_rate"] == pytest.approx(best_trial.params["learning_rate"])
+    assert best["br_mode"] == best_trial.params["br_mode"] and best["gradient_steps"] == 1
+    cfg = load_run_config("br_td3", "CooperativeCollection-v0", conf_file=best_yml)
+    assert cfg.hyperparams["noise_std"] == pytest.approx(best_trial.params["noise_std"])
+
+
+@pytest.mark.slow
+def test_concurrent_workers_on_one_sqlite_file_lose_no_trial(tmp_path: pathlib.Path):
+    """Two separate processes, one of them with two worker processes itself, on a fresh SQLite file."""
+    url = f"sqlite:///{tmp_path / 'shared.db'}"
+    common = [*TUNE, "--storage", url, "--study-name", "shared"]
+    first = popen_cli([*common, "--n-trials", "2", "--n-jobs", "2", "--seed", "1"], tmp_path)
+    second = popen_cli([*common, "--n-trials", "2", "--seed", "2"], tmp_path)
+    for proc in (first, second):
+        _, err = proc.communicate(timeout=180)
+        assert proc.returncode == 0, err
+    assert _states(url, "shared") == ["COMPLETE"] * 4
+
+
+def test_default_storage_is_sqlite_in_the_log_folder(tmp_path: pathlib.Path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    code, _, err = call_main([*TUNE, "-n", "40", "--n-trials", "1", "--seed", "0", "--verbose", "0"], capsys)
+    assert code == 0, err
+    url = f"sqlite:///{tmp_path / 'logs' / 'optuna.db'}"
+    assert _states(url, "br_td3_CooperativeCollection-v0") == ["COMPLETE"]
+
+
+@pytest.mark.parametrize("algo", sorted(ALGOS))
+def test_every_sampler_gives_valid_hyperparameters(algo: str):
+    study = optuna.create_study(sampler=optuna.samplers.RandomSampler(seed=0))
+    for _ in range(5):
+        sampled = HYPERPARAMS_SAMPLER[algo](study.ask())
+        validate_hyperparams(sampled, ALGOS[algo], "sampler")  # raises on an unknown key or a bad value
+        assert {"learning_rate", "tau", "gamma", "batch_size", "policy_kwargs"} <= set(sampled)
+        assert ("br_mode" in sampled) == algo.startswith("br_")
+        assert ("ent_coef" in sampled) == algo.endswith("sac")
+        assert ("noise_std" in sampled) == (not algo.endswith("sac"))
