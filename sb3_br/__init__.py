@@ -6,6 +6,8 @@
 
 from sb3_br.br_sac import BRSAC
 from sb3_br.br_td3 import BRTD3
+from sb3_br.common.callbacks import TeamEvalCallback
+from sb3_br.common.evaluation import RandomTeam, evaluate_team
 from sb3_br.common.team import TeamAlgorithm
 from sb3_br.common.vec_env import MultiAgentVecEnv
 from sb3_br.independent import ISAC, ITD3
@@ -14,4 +16,17 @@ from sb3_br.masac import MASAC
 
 __version__ = "0.1.0"
 
-__all__ = ["BRSAC", "BRTD3", "ISAC", "ITD3", "MADDPG", "MASAC", "MultiAgentVecEnv", "TeamAlgorithm", "__version__"]
+__all__ = [
+    "BRSAC",
+    "BRTD3",
+    "ISAC",
+    "ITD3",
+    "MADDPG",
+    "MASAC",
+    "MultiAgentVecEnv",
+    "RandomTeam",
+    "TeamAlgorithm",
+    "TeamEvalCallback",
+    "__version__",
+    "evaluate_team",
+]

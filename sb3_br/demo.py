@@ -1,8 +1,9 @@
 """The README's main job: train br-TD3 (dyadic) on cooperative collection and show what it learned.
 
 ``python -m sb3_br.demo`` (or ``make demo``) trains a team of two agents on an easy configuration of
-the paper's cooperative-collection world (static goals, a larger goal radius, a smaller arena,
-shorter episodes: the paper's protocol needs hours, see the README), evaluates it greedily against
+the paper's cooperative-collection world (:mod:`sb3_br.common.presets`: static goals, a larger goal
+radius, a smaller arena, shorter episodes; the paper's protocol needs hours, see the README),
+evaluates it greedily against
 a random team on the same seeds, prints both, and writes to ``demo_output/``:
 
 * ``learning_curve.png``: greedy evaluation reward and success rate over training, the random
@@ -22,25 +23,14 @@ from typing import Any
 import numpy as np
 import torch as th
 from stable_baselines3.common.callbacks import BaseCallback
-from stable_baselines3.common.noise import NormalActionNoise
 
 import envs
 from envs.render import rollout_frames, save_gif
 from sb3_br.br_td3 import BRTD3
 from sb3_br.common.evaluation import RandomTeam, TeamEvaluation, evaluate_team
+from sb3_br.common.presets import EASY_ENV_ID, EASY_LEARNER, EASY_N_ENVS, EASY_WORLD, easy_noise
 
-ENV_ID = "CooperativeCollection-v0"
-# Easy enough to learn in minutes on 2 cores; every value is a keyword of the paper's world. The
-# goals are given explicitly so that the training and evaluation worlds share one static layout.
-EASY_WORLD: dict[str, Any] = {
-    "n_agents": 2, "static_goals": True, "goals": [[0.25, 0.3], [-0.3, -0.2]], "goal_radius": 0.1,
-    "arena_size": 0.5, "max_cycles": 50,
-}
-# A higher update-to-data ratio than the paper's 5 per 1,000 (SPEC §5), for the same reason.
-EASY_LEARNER: dict[str, Any] = {
-    "learning_starts": 1_000, "batch_size": 128, "buffer_size": 50_000, "train_freq": 4, "gradient_steps": 2,
-    "learning_rate": 1e-3, "gamma": 0.95, "tau": 0.01,
-}
+ENV_ID = EASY_ENV_ID
 
 
 class EvalCurve(BaseCallback):
@@ -91,7 +81,7 @@ def main(argv: Sequence[str] | None = None) -> dict[str, TeamEvaluation]:
     """Train, evaluate against a random team, plot, save a GIF and the model."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--timesteps", type=int, default=20_000, help="training transitions (all worlds)")
-    parser.add_argument("--n-envs", type=int, default=4, help="worlds stepped together")
+    parser.add_argument("--n-envs", type=int, default=EASY_N_ENVS, help="worlds stepped together")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--eval-episodes", type=int, default=20)
     parser.add_argument("--out", type=Path, default=Path("demo_output"))
@@ -100,8 +90,7 @@ def main(argv: Sequence[str] | None = None) -> dict[str, TeamEvaluation]:
 
     venv = envs.make_vec(ENV_ID, args.n_envs, **EASY_WORLD)
     eval_env = envs.make_vec(ENV_ID, 10, **EASY_WORLD)
-    noise = NormalActionNoise(np.zeros(2), 0.3 * np.ones(2))
-    model = BRTD3("MlpPolicy", venv, br_mode="dyadic", seed=args.seed, action_noise=noise, verbose=0, **EASY_LEARNER)
+    model = BRTD3("MlpPolicy", venv, br_mode="dyadic", seed=args.seed, action_noise=easy_noise(), **EASY_LEARNER)
     curve = EvalCurve(eval_env, eval_freq=max(args.timesteps // 10, 1), n_episodes=args.eval_episodes, seed=1000)
     print(f"Training br-TD3 (dyadic) on {ENV_ID} {EASY_WORLD}: {args.timesteps} timesteps, {args.n_envs} worlds")
     start = time.time()

@@ -1,0 +1,145 @@
+"""Training throughput of the team runner and the br-AC learners, beside plain SB3 TD3.
+
+Prints, in one run (medians of a few repeats):
+
+* joint steps/s of the team runner (br-TD3, 3 agents, collection only) with 1 and 64 worlds,
+  beside SB3 TD3 collecting on a single-agent env of the same sizes (obs 14, action 2);
+* gradient steps/s of one br-TD3 and one br-SAC agent at batch 1,024, (64, 64) networks,
+  beside SB3 TD3 and SAC with the same sizes;
+* the wall time this implies for one run of the paper's protocol (SPEC §5): 1,000,000 joint
+  steps, 5,000 gradient steps per agent for 3 agents, 500 greedy evaluation episodes of 100 steps.
+
+Usage: ``python benchmarks/train_throughput.py [--repeats 3]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+from collections.abc import Callable
+
+import gymnasium as gym
+import numpy as np
+import torch as th
+from stable_baselines3 import SAC, TD3
+
+import envs
+from sb3_br import BRSAC, BRTD3
+
+OBS_DIM, ACT_DIM, N_AGENTS, BATCH = 14, 2, 3, 1024
+PROTOCOL = {"joint_steps": 1_000_000, "grad_steps_per_agent": 5_000, "eval_steps": 500 * 100}
+
+
+class SameSizeEnv(gym.Env):
+    """A single-agent env with the particle world's sizes and negligible dynamics cost."""
+
+    observation_space = gym.spaces.Box(-np.inf, np.inf, (OBS_DIM,), np.float32)
+    action_space = gym.spaces.Box(-1.0, 1.0, (ACT_DIM,), np.float32)
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
+        super().reset(seed=seed)
+        self.t = 0
+        return np.zeros(OBS_DIM, np.float32), {}
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
+        self.t += 1
+        return np.full(OBS_DIM, 0.01 * self.t, np.float32), -1.0, False, self.t >= 200, {}
+
+
+def median_rate(fn: Callable[[], int], repeats: int) -> float:
+    """Median of units/s over ``repeats`` calls of ``fn`` (which returns the units it did)."""
+    rates = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        units = fn()
+        rates.append(units / (time.perf_counter() - start))
+    return statistics.median(rates)
+
+
+def team_collection_rate(n_envs: int, steps: int, repeats: int) -> float:
+    """Joint steps/s (world-steps) of a br-TD3 team acting with its policies, no training."""
+    venv = envs.make_vec("CooperativeCollection-v0", n_envs, n_agents=N_AGENTS)
+    model = BRTD3("MlpPolicy", venv, seed=0, learning_starts=0, train_freq=10**9, buffer_size=200_000)
+
+    def run() -> int:
+        model.learn(steps * n_envs, log_interval=None)
+        return steps * n_envs
+
+    return median_rate(run, repeats)
+
+
+def sb3_collection_rate(steps: int, repeats: int) -> float:
+    """Env steps/s of SB3 TD3 collecting on one single-agent env (its own loop), no training."""
+    model = TD3("MlpPolicy", SameSizeEnv(), seed=0, learning_starts=0, train_freq=10**9,
+                buffer_size=200_000, policy_kwargs={"net_arch": [64, 64]})
+
+    def run() -> int:
+        model.learn(steps, log_interval=None)
+        return steps
+
+    return median_rate(run, repeats)
+
+
+def team_grad_rate(team_cls: type, steps: int, repeats: int) -> float:
+    """Gradient steps/s of one agent of a br team at batch 1,024."""
+    venv = envs.make_vec("CooperativeCollection-v0", 64, n_agents=N_AGENTS)
+    model = team_cls("MlpPolicy", venv, seed=0, learning_starts=10**9, buffer_size=200_000, batch_size=BATCH)
+    model.learn(64 * 40, log_interval=None)  # fill the buffers, no training
+    return median_rate(lambda: (model.train_agents(steps, agents=["agent_0"]), steps)[1], repeats)
+
+
+def sb3_grad_rate(cls: type, steps: int, repeats: int) -> float:
+    """Gradient steps/s of plain SB3 TD3/SAC with the same sizes."""
+    model = cls("MlpPolicy", SameSizeEnv(), seed=0, learning_starts=10**9, buffer_size=200_000,
+                batch_size=BATCH, policy_kwargs={"net_arch": [64, 64]})
+    model.learn(2_600, log_interval=None)
+    return median_rate(lambda: (model.train(steps, BATCH), steps)[1], repeats)
+
+
+def protocol_hours(collect_rate: float, grad_rate: float) -> float:
+    """Wall hours of one paper run: collection + every agent's gradient steps + evaluation."""
+    seconds = (PROTOCOL["joint_steps"] + PROTOCOL["eval_steps"]) / collect_rate
+    seconds += N_AGENTS * PROTOCOL["grad_steps_per_agent"] / grad_rate
+    return seconds / 3600
+
+
+def main() -> None:
+    """Measure and print the tables."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=3)
+    args = parser.parse_args()
+    th.set_num_threads(1)
+    r = args.repeats
+
+    print(f"torch {th.__version__}, {th.get_num_threads()} thread(s); medians of {r} repeats\n")
+    collect = {
+        "SB3 TD3, 1 single-agent env (baseline)": sb3_collection_rate(1_000, r),
+        "team runner br-TD3, 3 agents, n_envs=1": team_collection_rate(1, 1_000, r),
+        "team runner br-TD3, 3 agents, n_envs=64": team_collection_rate(64, 100, r),
+    }
+    base = next(iter(collect.values()))
+    print(f"{'collection (acting + env + storing)':<46}{'joint steps/s':>14}{'x SB3':>8}")
+    for name, rate in collect.items():
+        print(f"{name:<46}{rate:>14,.0f}{rate / base:>8.2f}")
+
+    grads = {
+        "SB3 TD3 (baseline)": sb3_grad_rate(TD3, 100, r),
+        "br-TD3 agent (dyadic, N=3)": team_grad_rate(BRTD3, 100, r),
+        "SB3 SAC": sb3_grad_rate(SAC, 100, r),
+        "br-SAC agent (dyadic, N=3)": team_grad_rate(BRSAC, 100, r),
+    }
+    base = grads["SB3 TD3 (baseline)"]
+    print(f"\n{'gradient steps, batch 1,024, (64, 64)':<46}{'steps/s':>14}{'x TD3':>8}")
+    for name, rate in grads.items():
+        print(f"{name:<46}{rate:>14,.0f}{rate / base:>8.2f}")
+
+    print("\nOne run of the paper's protocol (1M joint steps, 3 x 5,000 gradient steps, 500 eval episodes):")
+    for label, key in (("n_envs=1", "team runner br-TD3, 3 agents, n_envs=1"),
+                       ("n_envs=64", "team runner br-TD3, 3 agents, n_envs=64")):
+        for algo, g in (("br-TD3", grads["br-TD3 agent (dyadic, N=3)"]), ("br-SAC", grads["br-SAC agent (dyadic, N=3)"])):
+            print(f"  {algo:<7} {label:<10} ~{protocol_hours(collect[key], g):.2f} h")
+
+
+if __name__ == "__main__":
+    main()
