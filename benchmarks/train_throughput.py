@@ -71,7 +71,8 @@ def team_collection_rate(n_envs: int, steps: int, repeats: int) -> float:
 
 def sb3_collection_rate(steps: int, repeats: int) -> float:
     """Env steps/s of SB3 TD3 collecting on one single-agent env (its own loop), no training."""
-    model = TD3("MlpPolicy", SameSizeEnv(), seed=0, learning_starts=0, train_freq=10**9,
+    # train_freq=steps with 0 gradient steps: SB3 collects exactly `steps` per learn() call, trains nothing.
+    model = TD3("MlpPolicy", SameSizeEnv(), seed=0, learning_starts=0, train_freq=steps, gradient_steps=0,
                 buffer_size=200_000, policy_kwargs={"net_arch": [64, 64]})
 
     def run() -> int:

@@ -307,13 +307,15 @@ class CentralizedTeam(TeamAlgorithm):
             active = [name for name in due if due[name] > k]
             batch = self._centralized_batch(*self._sample_indices(batch_size))
             targets = {}
+            # Targets and updates draw from torch only (the indices come from the team's generator).
             for name in active:
-                with learners[name].team_rng:
+                with learners[name].team_rng.scope(numpy=False):
                     targets[name] = learners[name].compute_targets(batch)  # type: ignore[attr-defined]
             for name in active:
-                with learners[name].team_rng:
+                with learners[name].team_rng.scope(numpy=False):
                     step_losses = learners[name].train_centralized(batch, targets[name])  # type: ignore[attr-defined]
                 for key, value in step_losses.items():
                     losses[name].setdefault(key, []).append(value)
         for name, learner in learners.items():
             learner.record_losses(losses[name])  # type: ignore[attr-defined]
+            learner.policy.set_training_mode(False)  # acting calls the policy directly, in eval mode

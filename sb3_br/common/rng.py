@@ -8,7 +8,6 @@ i's training would change when agent j is added or removed. Each learner therefo
 
 from __future__ import annotations
 
-import random
 from types import TracebackType
 from typing import Any
 
@@ -17,7 +16,11 @@ import torch as th
 
 
 class AgentRNG:
-    """A saved numpy/torch/python generator state, swapped in as a context manager.
+    """A saved numpy/torch generator state, swapped in as a context manager.
+
+    Swapping numpy's state costs about 0.2 ms (torch's is 100x cheaper), so a hot path that
+    draws from torch only can enter with ``with rng.scope(numpy=False):``. Python's ``random``
+    is not swapped: SB3 draws from it only when seeding.
 
     :param seed: seed of this agent's stream (``None``: drawn from the OS).
     """
@@ -27,15 +30,23 @@ class AgentRNG:
         self.seed = seed
         self._np_state: Any = np.random.RandomState(seed).get_state()
         self._th_state: th.Tensor = th.Generator().manual_seed(seed).get_state()
-        self._py_state: Any = random.Random(seed).getstate()
         self._cuda_state: th.Tensor | None = None
         self._saved: list[Any] = []
+        self._with_numpy: list[bool] = []
+
+    def scope(self, numpy: bool = True) -> AgentRNG:
+        """This stream as a context manager; ``numpy=False`` swaps torch's generators only."""
+        self._next_numpy = numpy
+        return self
 
     def __enter__(self) -> AgentRNG:
-        self._saved.append((np.random.get_state(), th.get_rng_state(), random.getstate(), self._get_cuda()))
-        np.random.set_state(self._np_state)
+        numpy = getattr(self, "_next_numpy", True)
+        self._next_numpy = True
+        self._with_numpy.append(numpy)
+        self._saved.append((np.random.get_state() if numpy else None, th.get_rng_state(), self._get_cuda()))
+        if numpy:
+            np.random.set_state(self._np_state)
         th.set_rng_state(self._th_state)
-        random.setstate(self._py_state)
         if self._cuda_state is not None:
             th.cuda.set_rng_state(self._cuda_state)
         elif th.cuda.is_available():
@@ -45,14 +56,15 @@ class AgentRNG:
     def __exit__(
         self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
     ) -> None:
-        self._np_state = np.random.get_state()
+        numpy = self._with_numpy.pop()
+        if numpy:
+            self._np_state = np.random.get_state()
         self._th_state = th.get_rng_state()
-        self._py_state = random.getstate()
         self._cuda_state = self._get_cuda()
-        np_state, th_state, py_state, cuda_state = self._saved.pop()
-        np.random.set_state(np_state)
+        np_state, th_state, cuda_state = self._saved.pop()
+        if numpy:
+            np.random.set_state(np_state)
         th.set_rng_state(th_state)
-        random.setstate(py_state)
         if cuda_state is not None:
             th.cuda.set_rng_state(cuda_state)
 
@@ -62,5 +74,5 @@ class AgentRNG:
 
     def __getstate__(self) -> dict[str, Any]:
         state = self.__dict__.copy()
-        state["_saved"] = []
+        state["_saved"], state["_with_numpy"], state["_next_numpy"] = [], [], True
         return state

@@ -124,6 +124,7 @@ def load_team(
             )
             team.agents[name] = learner
     team.set_logger(team.logger)
+    team._eval_mode()
     return team
 
 

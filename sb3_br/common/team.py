@@ -13,6 +13,7 @@ from collections import deque
 from typing import Any, ClassVar
 
 import numpy as np
+import torch as th
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList, ConvertCallback, ProgressBarCallback
 from stable_baselines3.common.logger import Logger
 from stable_baselines3.common.noise import ActionNoise, VectorizedActionNoise
@@ -161,6 +162,12 @@ class TeamAlgorithm:
             learner.team_rng = rng
             self.agents[name] = learner
         self.set_logger(self.logger)  # train_agents() works before learn(), with a stdout-only logger
+        self._eval_mode()
+
+    def _eval_mode(self) -> None:
+        """Every policy in eval mode: acting and predict call the policies directly."""
+        for learner in self.agents.values():
+            learner.policy.set_training_mode(False)
         if self.verbose >= 1:
             device = next(iter(self.agents.values())).device
             print(f"{type(self).__name__}: {self.n_agents} agents on {self.n_envs} world(s), device {device}")
@@ -206,15 +213,24 @@ class TeamAlgorithm:
 
     # ------------------------------------------------------------------ acting
     def _sample_action(self, learner: OffPolicyAlgorithm, obs: np.ndarray) -> np.ndarray:
-        """Exploration action of one agent for every world, normalized to [-1, 1]."""
+        """Exploration action of one agent for every world, normalized to [-1, 1].
+
+        Runs inside the agent's random stream. The policy is called directly: SB3's ``predict``
+        walks every module to set eval mode on each call, which here cost more than the forward.
+        The policies' action space is the normalized box, so no unscaling is needed.
+        """
         dim = int(np.prod(learner.action_space.shape))
-        if learner.num_timesteps < learner.learning_starts:
-            return np.random.uniform(-1.0, 1.0, size=(len(obs), dim)).astype(np.float32)
-        action, _ = learner.predict(obs, deterministic=False)
-        action = np.asarray(action, dtype=np.float32).reshape(len(obs), dim)
-        if learner.action_noise is not None:
-            action = np.clip(action + learner.action_noise(), -1.0, 1.0)
-        return action
+        warmup = learner.num_timesteps < learner.learning_starts
+        # numpy draws only for warm-up actions and SB3 action noise: skip its costly state swap otherwise.
+        with learner.team_rng.scope(numpy=warmup or learner.action_noise is not None):
+            if warmup:
+                return np.random.uniform(-1.0, 1.0, size=(len(obs), dim)).astype(np.float32)
+            with th.no_grad():
+                action = learner.policy._predict(th.as_tensor(obs, device=learner.device), deterministic=False)
+            action = action.cpu().numpy().astype(np.float32).reshape(len(obs), dim)
+            if learner.action_noise is not None:
+                action = np.clip(action + learner.action_noise(), -1.0, 1.0)
+            return action
 
     def predict(
         self,
@@ -237,10 +253,17 @@ class TeamAlgorithm:
         actions = {}
         for name in self.agent_names:
             learner = self.agents[name]
-            with learner.team_rng:
-                act, _ = learner.predict(np.asarray(observation[name], dtype=np.float32), deterministic=deterministic)
+            obs = np.asarray(observation[name], dtype=np.float32)
+            expected = self.observation_spaces[name].shape
+            if obs.shape[-len(expected):] != expected:
+                raise ValueError(f"Observation of {name!r} has shape {obs.shape}, expected {expected} or (n, *{expected}).")
+            batch = obs.reshape(-1, *expected)
+            # The policy directly, in eval mode (set after every training round), as in _sample_action.
+            with learner.team_rng.scope(numpy=False), th.no_grad():
+                act = learner.policy._predict(th.as_tensor(batch, device=learner.device), deterministic=deterministic)
+            act = act.cpu().numpy().reshape(*obs.shape[: obs.ndim - len(expected)], *self.action_spaces[name].shape)
             space = self.env_action_spaces[name]
-            actions[name] = (space.low + (np.asarray(act) + 1.0) * (space.high - space.low) / 2.0).astype(space.dtype)
+            actions[name] = (space.low + (act + 1.0) * (space.high - space.low) / 2.0).astype(space.dtype)
         return actions, None
 
     # ------------------------------------------------------------------ learning
@@ -285,6 +308,7 @@ class TeamAlgorithm:
             learner.num_timesteps = self.num_timesteps
             learner._total_timesteps = total_timesteps
             learner.action_noise = _noise_for(learner.action_noise, self.n_envs)
+        self._eval_mode()
         return total_timesteps, self._init_callback(callback, progress_bar)
 
     def learn(
@@ -323,9 +347,7 @@ class TeamAlgorithm:
         obs = self._last_obs
         actions = {}
         for name in self.agent_names:
-            learner = self.agents[name]
-            with learner.team_rng:
-                actions[name] = self._sample_action(learner, obs[name])
+            actions[name] = self._sample_action(self.agents[name], obs[name])
         step = self.env.step(actions)
         self.num_timesteps += self.n_envs
         for learner in self.agents.values():
@@ -414,6 +436,7 @@ class TeamAlgorithm:
             learner._update_current_progress_remaining(self.num_timesteps, max(self._total_timesteps, 1))
             with learner.team_rng:
                 learner.train(gradient_steps=steps, batch_size=learner.batch_size)
+            learner.policy.set_training_mode(False)  # acting calls the policy directly, in eval mode
 
     def dump_logs(self) -> None:
         """Write rollout and time statistics (SB3's ``_dump_logs`` for a team)."""
