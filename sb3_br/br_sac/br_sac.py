@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
+from collections import defaultdict
 from typing import Any, ClassVar
 
-import numpy as np
 import torch as th
 from stable_baselines3 import SAC
 from stable_baselines3.common.policies import BasePolicy
@@ -72,9 +72,7 @@ class BRSACLearner(BRLearnerMixin, SAC):
         if self.ent_coef_optimizer is not None:
             optimizers.append(self.ent_coef_optimizer)
         self._update_learning_rate(optimizers)
-        losses: dict[str, list[float]] = {
-            "critic": [], "native_critic": [], "actor": [], "br": [], "cost": [], "ent_coef": [], "ent_coef_loss": []
-        }
+        losses: defaultdict[str, list[float]] = defaultdict(list)
         for gradient_step in range(gradient_steps):
             # 1. A batch of (s_i, a, r, d, s_i') from D_i: a and r are joint.
             data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)  # type: ignore[union-attr]
@@ -98,9 +96,9 @@ class BRSACLearner(BRLearnerMixin, SAC):
                 net.optimizer.zero_grad()
                 loss.backward()  # type: ignore[union-attr]
                 net.optimizer.step()
-            losses["critic"].append(critic_loss.item())  # type: ignore[union-attr]
-            losses["native_critic"].append(native_loss.item())  # type: ignore[union-attr]
-            losses["cost"].append(cost.mean().item())
+            losses["critic_loss"].append(critic_loss.item())  # type: ignore[union-attr]
+            losses["native_critic_loss"].append(native_loss.item())  # type: ignore[union-attr]
+            losses["cost_mean"].append(cost.mean().item())
 
             # 6. Leader: reparameterized ã_i, the others' anticipated response through π_br;
             # min of the task twins, max of the cost twins. Only the actor's optimizer steps.
@@ -118,8 +116,8 @@ class BRSACLearner(BRLearnerMixin, SAC):
             self.br.optimizer.zero_grad()
             br_loss.backward()
             self.br.optimizer.step()
-            losses["actor"].append(actor_loss.item())
-            losses["br"].append(br_loss.item())
+            losses["actor_loss"].append(actor_loss.item())
+            losses["br_loss"].append(br_loss.item())
 
             if gradient_step % self.target_update_interval == 0:
                 for net, target in (
@@ -130,12 +128,7 @@ class BRSACLearner(BRLearnerMixin, SAC):
                     polyak_update(net.parameters(), target.parameters(), self.tau)
 
         self._n_updates += gradient_steps
-        self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
-        for key, name in (("critic", "critic_loss"), ("native_critic", "native_critic_loss"), ("actor", "actor_loss"),
-                          ("br", "br_loss"), ("cost", "cost_mean"), ("ent_coef", "ent_coef"),
-                          ("ent_coef_loss", "ent_coef_loss")):
-            if losses[key]:
-                self.logger.record(f"train/{name}", float(np.mean(losses[key])))
+        self._record_losses(losses)
 
 
 class BRSAC(BRTeam):

@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
+from collections import defaultdict
 from typing import ClassVar
 
-import numpy as np
 import torch as th
 from stable_baselines3 import TD3
 from stable_baselines3.common.policies import BasePolicy
@@ -56,7 +56,7 @@ class BRTD3Learner(BRLearnerMixin, TD3):
         self._update_learning_rate(
             [self.actor.optimizer, self.critic.optimizer, self.native_critic.optimizer, self.br.optimizer]
         )
-        losses: dict[str, list[float]] = {"critic": [], "native_critic": [], "actor": [], "br": [], "cost": []}
+        losses: defaultdict[str, list[float]] = defaultdict(list)
         for _ in range(gradient_steps):
             self._n_updates += 1
             # 1. A batch of (s_i, a, r, d, s_i') from D_i: a and r are joint.
@@ -73,9 +73,9 @@ class BRTD3Learner(BRLearnerMixin, TD3):
                 net.optimizer.zero_grad()
                 loss.backward()  # type: ignore[union-attr]
                 net.optimizer.step()
-            losses["critic"].append(critic_loss.item())
-            losses["native_critic"].append(native_loss.item())
-            losses["cost"].append(cost.mean().item())
+            losses["critic_loss"].append(critic_loss.item())
+            losses["native_critic_loss"].append(native_loss.item())
+            losses["cost_mean"].append(cost.mean().item())
 
             # 6. Delayed policy updates.
             if self._n_updates % self.policy_delay == 0:
@@ -94,8 +94,8 @@ class BRTD3Learner(BRLearnerMixin, TD3):
                 self.br.optimizer.zero_grad()
                 br_loss.backward()
                 self.br.optimizer.step()
-                losses["actor"].append(actor_loss.item())
-                losses["br"].append(br_loss.item())
+                losses["actor_loss"].append(actor_loss.item())
+                losses["br_loss"].append(br_loss.item())
                 for net, target in (
                     (self.critic, self.critic_target),
                     (self.native_critic, self.native_critic_target),
@@ -104,11 +104,7 @@ class BRTD3Learner(BRLearnerMixin, TD3):
                 ):
                     polyak_update(net.parameters(), target.parameters(), self.tau)
 
-        self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
-        for key, name in (("critic", "critic_loss"), ("native_critic", "native_critic_loss"), ("actor", "actor_loss"),
-                          ("br", "br_loss"), ("cost", "cost_mean")):
-            if losses[key]:
-                self.logger.record(f"train/{name}", float(np.mean(losses[key])))
+        self._record_losses(losses)
 
 
 class BRTD3(BRTeam):

@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
 
 from sb3_br.common.br_policy import BR_MODES, COST_ESTIMATES
 from sb3_br.common.buffers import JointReplayBuffer
-from sb3_br.common.learner import store_joint_transition
 from sb3_br.common.team import TeamAlgorithm
 
 
@@ -74,8 +73,20 @@ class BRLearnerMixin:
         terminated: np.ndarray,
         truncated: np.ndarray,
     ) -> None:
-        """Store ``(s_i, a, r, done, timeout, s_i')``: own observations, joint action and reward."""
-        store_joint_transition(self, obs, next_obs, joint_action, joint_reward, terminated, truncated)  # type: ignore[arg-type]
+        """Store ``(s_i, a, r, done, timeout, s_i')``: own observations, joint action and reward.
+
+        ``TimeLimit.truncated`` comes from the team's truncation flags, so a time-limit cut is
+        stored as a timeout and bootstrapped through, not as a terminal state.
+        """
+        infos = [{"TimeLimit.truncated": bool(t)} for t in truncated]
+        self.replay_buffer.add(obs, next_obs, joint_action, joint_reward, terminated | truncated, infos)  # type: ignore[attr-defined]
+
+    def _record_losses(self, losses: Mapping[str, list[float]]) -> None:
+        """Log the mean of every non-empty loss list as ``train/{key}`` (the team prefixes the agent)."""
+        self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")  # type: ignore[attr-defined]
+        for key, values in losses.items():
+            if values:
+                self.logger.record(f"train/{key}", float(np.mean(values)))  # type: ignore[attr-defined]
 
     def _excluded_save_params(self) -> list[str]:
         return [*super()._excluded_save_params(), "native_critic", "native_critic_target", "br", "br_target"]  # type: ignore[misc]

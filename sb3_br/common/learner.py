@@ -106,17 +106,3 @@ def store_own_transition(
         obs, next_obs, joint_action[:, action_slice], joint_reward[:, agent_index], terminated | truncated, infos
     )
 
-
-def store_joint_transition(
-    learner: OffPolicyAlgorithm,
-    obs: np.ndarray,
-    next_obs: np.ndarray,
-    joint_action: np.ndarray,
-    joint_reward: np.ndarray,
-    terminated: np.ndarray,
-    truncated: np.ndarray,
-) -> None:
-    """Store agent i's br-AC tuple ``(s_i, a, r, done, timeout, s_i')`` into its joint buffer."""
-    assert learner.replay_buffer is not None
-    infos = [{"TimeLimit.truncated": bool(t)} for t in truncated]
-    learner.replay_buffer.add(obs, next_obs, joint_action, joint_reward, terminated | truncated, infos)
