@@ -23,6 +23,7 @@ import gymnasium as gym
 import numpy as np
 import torch as th
 from stable_baselines3 import SAC, TD3
+from stable_baselines3.common.noise import NormalActionNoise
 
 import envs
 from sb3_br import BRSAC, BRTD3
@@ -57,10 +58,12 @@ def median_rate(fn: Callable[[], int], repeats: int) -> float:
     return statistics.median(rates)
 
 
-def team_collection_rate(n_envs: int, steps: int, repeats: int) -> float:
+def team_collection_rate(n_envs: int, steps: int, repeats: int, noise: bool = False) -> float:
     """Joint steps/s (world-steps) of a br-TD3 team acting with its policies, no training."""
     venv = envs.make_vec("CooperativeCollection-v0", n_envs, n_agents=N_AGENTS)
-    model = BRTD3("MlpPolicy", venv, seed=0, learning_starts=0, train_freq=10**9, buffer_size=200_000)
+    action_noise = NormalActionNoise(np.zeros(ACT_DIM), 0.1 * np.ones(ACT_DIM)) if noise else None
+    model = BRTD3("MlpPolicy", venv, seed=0, learning_starts=0, train_freq=10**9, buffer_size=200_000,
+                  action_noise=action_noise)
 
     def run() -> int:
         model.learn(steps * n_envs, log_interval=None)
@@ -117,6 +120,7 @@ def main() -> None:
     collect = {
         "SB3 TD3, 1 single-agent env (baseline)": sb3_collection_rate(1_000, r),
         "team runner br-TD3, 3 agents, n_envs=1": team_collection_rate(1, 1_000, r),
+        "  the same with Gaussian action noise": team_collection_rate(1, 1_000, r, noise=True),
         "team runner br-TD3, 3 agents, n_envs=64": team_collection_rate(64, 100, r),
     }
     base = next(iter(collect.values()))
