@@ -7,7 +7,7 @@ import zipfile
 
 import numpy as np
 import pytest
-from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback
+from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback, StopTrainingOnMaxEpisodes
 from stable_baselines3.common.noise import NormalActionNoise
 from team_helpers import TINY, assert_same_parameters, first_obs, make_env, parameters_of
 
@@ -246,6 +246,11 @@ def test_callbacks_follow_sb3_protocol(tmp_path):
     stopper = CountingCallback(stop_at=5)
     model.learn(1000, callback=stopper)
     assert model.num_timesteps == 5
+    # SB3's own callbacks that read collect_rollouts' locals work too. StopTrainingOnMaxEpisodes
+    # counts max_episodes per world (SB3: x num_envs): 2 x 4 episodes of 25 steps in 4 worlds.
+    batched = BRTD3("MlpPolicy", make_env("batched"), seed=0, **TINY)
+    batched.learn(10_000, callback=StopTrainingOnMaxEpisodes(max_episodes=2))
+    assert batched.num_timesteps == 2 * 25 * 4
 
 
 def test_logs_every_loss_per_agent_under_train(tmp_path):

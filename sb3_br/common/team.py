@@ -353,6 +353,8 @@ class TeamAlgorithm:
         for learner in self.agents.values():
             learner.num_timesteps = self.num_timesteps
         self._store_transitions(obs, step)
+        # The names SB3's collect_rollouts hands its callbacks (StopTrainingOnMaxEpisodes reads `dones`).
+        new_obs, rewards, dones, infos = step.observations, step.joint_reward, step.dones, step.infos
         callback.update_locals(locals())
         if not callback.on_step():
             return False
