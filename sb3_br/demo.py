@@ -18,52 +18,35 @@ import argparse
 import time
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import torch as th
-from stable_baselines3.common.callbacks import BaseCallback
 
 import envs
 from envs.render import rollout_frames, save_gif
 from sb3_br.br_td3 import BRTD3
+from sb3_br.common.callbacks import TeamEvalCallback
 from sb3_br.common.evaluation import RandomTeam, TeamEvaluation, evaluate_team
 from sb3_br.common.presets import EASY_ENV_ID, EASY_LEARNER, EASY_N_ENVS, EASY_WORLD, easy_noise
 
 ENV_ID = EASY_ENV_ID
 
 
-class EvalCurve(BaseCallback):
-    """Greedy evaluation every ``eval_freq`` timesteps, kept in memory for the plot."""
-
-    def __init__(self, eval_env: Any, eval_freq: int, n_episodes: int, seed: int) -> None:
-        super().__init__()
-        self.eval_env, self.eval_freq, self.n_episodes, self.seed = eval_env, eval_freq, n_episodes, seed
-        self.timesteps: list[int] = []
-        self.results: list[TeamEvaluation] = []
-        self._next = 0
-
-    def _on_step(self) -> bool:
-        if self.num_timesteps >= self._next:
-            self._next += self.eval_freq
-            self.timesteps.append(self.num_timesteps)
-            self.results.append(evaluate_team(self.model, self.eval_env, self.n_episodes, seed=self.seed))
-        return True
-
-
-def plot_curve(curve: EvalCurve, random_team: TeamEvaluation, path: Path) -> Path:
-    """Learning curve PNG: evaluation reward and success rate against timesteps."""
+def plot_curve(evaluations: Path, random_team: TeamEvaluation, path: Path) -> Path:
+    """Learning curve PNG from ``evaluations.npz``: evaluation reward and success rate against timesteps."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    data = np.load(evaluations)
+    steps = data["timesteps"]
     fig, (ax_r, ax_s) = plt.subplots(1, 2, figsize=(10, 3.8))
-    steps = np.asarray(curve.timesteps)
-    ax_r.plot(steps, [r.mean_reward for r in curve.results], marker="o", label="br-TD3 (dyadic), greedy")
+    # results: (evaluations, episodes, agents) returns; the team's is the mean over agents.
+    ax_r.plot(steps, data["results"].mean(axis=(1, 2)), marker="o", label="br-TD3 (dyadic), greedy")
     ax_r.axhline(random_team.mean_reward, color="grey", ls="--", label="random team")
     ax_r.set(xlabel="timesteps", ylabel="mean episode reward per agent", title="Reward")
-    ax_s.plot(steps, [r.success_rate for r in curve.results], marker="o", color="tab:green", label="br-TD3 (dyadic)")
+    ax_s.plot(steps, data["successes"].mean(axis=1), marker="o", color="tab:green", label="br-TD3 (dyadic)")
     ax_s.axhline(random_team.success_rate, color="grey", ls="--", label="random team")
     ax_s.set(xlabel="timesteps", ylabel="success rate", title="All goals visited", ylim=(-0.05, 1.05))
     for ax in (ax_r, ax_s):
@@ -91,7 +74,9 @@ def main(argv: Sequence[str] | None = None) -> dict[str, TeamEvaluation]:
     venv = envs.make_vec(ENV_ID, args.n_envs, **EASY_WORLD)
     eval_env = envs.make_vec(ENV_ID, 10, **EASY_WORLD)
     model = BRTD3("MlpPolicy", venv, br_mode="dyadic", seed=args.seed, action_noise=easy_noise(), **EASY_LEARNER)
-    curve = EvalCurve(eval_env, eval_freq=max(args.timesteps // 10, 1), n_episodes=args.eval_episodes, seed=1000)
+    # Ten greedy evaluations over the run; eval_freq counts joint steps of all worlds (SB3's calls).
+    curve = TeamEvalCallback(eval_env, n_eval_episodes=args.eval_episodes, eval_seed=1000, log_path=args.out,
+                             eval_freq=max(args.timesteps // (10 * args.n_envs), 1))
     print(f"Training br-TD3 (dyadic) on {ENV_ID} {EASY_WORLD}: {args.timesteps} timesteps, {args.n_envs} worlds")
     start = time.time()
     model.learn(args.timesteps, callback=curve, progress_bar=True)
@@ -103,9 +88,9 @@ def main(argv: Sequence[str] | None = None) -> dict[str, TeamEvaluation]:
     print(f"  trained team ({args.eval_episodes} greedy episodes): {trained.summary()}")
     print(f"  random team  ({args.eval_episodes} episodes):        {random_team.summary()}")
 
-    args.out.mkdir(parents=True, exist_ok=True)
     model.save(args.out / "br_td3_team.zip")
-    print(f"  learning curve: {plot_curve(curve, random_team, args.out / 'learning_curve.png')}")
+    curve_png = plot_curve(args.out / "evaluations.npz", random_team, args.out / "learning_curve.png")
+    print(f"  learning curve: {curve_png}")
     render_env = envs.make(ENV_ID, render_mode="rgb_array", **EASY_WORLD)
 
     def policy(obs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
