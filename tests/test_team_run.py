@@ -212,6 +212,13 @@ def test_episodic_train_freq_with_batched_worlds_keeps_update_ratio():
     assert model.agents["agent_0"]._n_updates == 12
 
 
+def test_gradient_steps_minus_one_trains_once_per_transition_collected():
+    env = envs.make_vec("CooperativeCollection-v0", 4, n_agents=2, max_cycles=10)
+    model = BRTD3("MlpPolicy", env, seed=0, learning_starts=40, batch_size=8, train_freq=8, gradient_steps=-1)
+    model.learn(120)  # rounds every 8 transitions; the 5 rounds before learning_starts train nothing
+    assert model.agents["agent_0"]._n_updates == 120 - 40
+
+
 class CountingCallback(BaseCallback):
     def __init__(self, stop_at: int | None = None) -> None:
         super().__init__()

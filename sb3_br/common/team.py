@@ -415,10 +415,13 @@ class TeamAlgorithm:
             self._since_train[name] += self.n_envs
             self._train_counters[name] += self.n_envs if freq.unit == TrainFrequencyUnit.STEP else n_finished
             rounds, self._train_counters[name] = divmod(self._train_counters[name], freq.frequency)
-            if rounds == 0 or self.num_timesteps <= learner.learning_starts:
+            if rounds == 0:
                 continue
-            steps = learner.gradient_steps * rounds if learner.gradient_steps >= 0 else self._since_train[name]
-            self._since_train[name] = 0
+            # gradient_steps=-1: as many steps as transitions collected since the last round (SB3).
+            since, self._since_train[name] = self._since_train[name], 0
+            if self.num_timesteps <= learner.learning_starts:
+                continue
+            steps = learner.gradient_steps * rounds if learner.gradient_steps >= 0 else since
             if steps > 0:
                 due[name] = steps
         return due
