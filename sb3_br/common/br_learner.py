@@ -9,6 +9,7 @@ import numpy as np
 
 from sb3_br.common.br_policy import BR_MODES, COST_ESTIMATES
 from sb3_br.common.buffers import JointReplayBuffer
+from sb3_br.common.learner import add_transition
 from sb3_br.common.team import TeamAlgorithm
 
 
@@ -73,13 +74,8 @@ class BRLearnerMixin:
         terminated: np.ndarray,
         truncated: np.ndarray,
     ) -> None:
-        """Store ``(s_i, a, r, done, timeout, s_i')``: own observations, joint action and reward.
-
-        ``TimeLimit.truncated`` comes from the team's truncation flags, so a time-limit cut is
-        stored as a timeout and bootstrapped through, not as a terminal state.
-        """
-        infos = [{"TimeLimit.truncated": bool(t)} for t in truncated]
-        self.replay_buffer.add(obs, next_obs, joint_action, joint_reward, terminated | truncated, infos)  # type: ignore[attr-defined]
+        """Store ``(s_i, a, r, done, timeout, s_i')``: own observations, joint action and reward."""
+        add_transition(self.replay_buffer, obs, next_obs, joint_action, joint_reward, terminated, truncated)  # type: ignore[attr-defined]
 
     def _record_losses(self, losses: Mapping[str, list[float]]) -> None:
         """Log the mean of every non-empty loss list as ``train/{key}`` (the team prefixes the agent)."""

@@ -6,6 +6,7 @@ from typing import Any
 
 import numpy as np
 from gymnasium import spaces
+from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.logger import Logger
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv
@@ -84,6 +85,24 @@ class PrefixedLogger(Logger):
         self.team_logger.dump(step)
 
 
+def add_transition(
+    buffer: ReplayBuffer,
+    obs: np.ndarray,
+    next_obs: np.ndarray,
+    action: np.ndarray,
+    reward: np.ndarray,
+    terminated: np.ndarray,
+    truncated: np.ndarray,
+) -> None:
+    """Add one batch to an SB3 buffer, a time-limit cut marked as a timeout, not a terminal state.
+
+    SB3 bootstraps through time limits only when ``info["TimeLimit.truncated"]`` is set, so the
+    team's truncation flags are handed over that way.
+    """
+    infos = [{"TimeLimit.truncated": bool(t)} for t in truncated]
+    buffer.add(obs, next_obs, action, reward, terminated | truncated, infos)
+
+
 def store_own_transition(
     learner: OffPolicyAlgorithm,
     agent_index: int,
@@ -95,14 +114,7 @@ def store_own_transition(
     terminated: np.ndarray,
     truncated: np.ndarray,
 ) -> None:
-    """Store what an independent learner may see: own obs, own action, own reward.
-
-    Used for plain SB3 learners (ITD3, ISAC). ``TimeLimit.truncated`` is set from the team's
-    truncation flags so SB3's buffer bootstraps through time limits.
-    """
+    """Store what an independent learner may see: own obs, own action, own reward (ITD3, ISAC)."""
     assert learner.replay_buffer is not None
-    infos = [{"TimeLimit.truncated": bool(t)} for t in truncated]
-    learner.replay_buffer.add(
-        obs, next_obs, joint_action[:, action_slice], joint_reward[:, agent_index], terminated | truncated, infos
-    )
-
+    add_transition(learner.replay_buffer, obs, next_obs, joint_action[:, action_slice], joint_reward[:, agent_index],
+                   terminated, truncated)
