@@ -16,11 +16,15 @@ import torch as th
 
 
 class AgentRNG:
-    """A saved numpy/torch generator state, swapped in as a context manager.
+    """An agent's numpy/torch generators, swapped in as a context manager.
 
-    Swapping numpy's state costs about 0.2 ms (torch's is 100x cheaper), so a hot path that
-    draws from torch only can enter with ``with rng.scope(numpy=False):``. Python's ``random``
-    is not swapped: SB3 draws from it only when seeding.
+    ``np_random`` is the agent's numpy stream as a ``RandomState`` (the algorithm behind
+    ``np.random.*``): the context manager swaps its state into the global generator for SB3 code
+    that draws from ``np.random`` (buffer sampling), and code of ours can draw from it directly,
+    with the same numbers and without the swap. Swapping numpy's state costs about 0.2 ms
+    (torch's is 100x cheaper), so a hot path that draws from torch only can enter with
+    ``with rng.scope(numpy=False):``. Python's ``random`` is not swapped: SB3 draws from it only
+    when seeding.
 
     :param seed: seed of this agent's stream (``None``: drawn from the OS).
     """
@@ -28,7 +32,7 @@ class AgentRNG:
     def __init__(self, seed: int | None) -> None:
         seed = int(np.random.SeedSequence(seed).generate_state(1)[0]) if seed is None else int(seed)
         self.seed = seed
-        self._np_state: Any = np.random.RandomState(seed).get_state()
+        self.np_random = np.random.RandomState(seed)
         self._th_state: th.Tensor = th.Generator().manual_seed(seed).get_state()
         self._cuda_state: th.Tensor | None = None
         self._saved: list[Any] = []
@@ -45,7 +49,7 @@ class AgentRNG:
         self._with_numpy.append(numpy)
         self._saved.append((np.random.get_state() if numpy else None, th.get_rng_state(), self._get_cuda()))
         if numpy:
-            np.random.set_state(self._np_state)
+            np.random.set_state(self.np_random.get_state())
         th.set_rng_state(self._th_state)
         if self._cuda_state is not None:
             th.cuda.set_rng_state(self._cuda_state)
@@ -58,7 +62,7 @@ class AgentRNG:
     ) -> None:
         numpy = self._with_numpy.pop()
         if numpy:
-            self._np_state = np.random.get_state()
+            self.np_random.set_state(np.random.get_state())
         self._th_state = th.get_rng_state()
         self._cuda_state = self._get_cuda()
         np_state, th_state, cuda_state = self._saved.pop()

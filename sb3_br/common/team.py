@@ -16,7 +16,7 @@ import numpy as np
 import torch as th
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList, ConvertCallback, ProgressBarCallback
 from stable_baselines3.common.logger import Logger
-from stable_baselines3.common.noise import ActionNoise, VectorizedActionNoise
+from stable_baselines3.common.noise import ActionNoise, NormalActionNoise, VectorizedActionNoise
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.type_aliases import MaybeCallback, TrainFrequencyUnit
 from stable_baselines3.common.utils import configure_logger
@@ -39,6 +39,22 @@ def _noise_for(noise: ActionNoise | None, n_envs: int) -> ActionNoise | None:
     if noise is None or n_envs == 1:
         return noise
     return VectorizedActionNoise(noise, n_envs)
+
+
+def _draw_noise(noise: ActionNoise, rng: AgentRNG) -> np.ndarray:
+    """One draw of SB3 action noise from the agent's numpy stream.
+
+    SB3's Gaussian noise draws ``np.random.normal(mu, sigma)``; drawing the same from the
+    agent's ``RandomState`` gives the same numbers without swapping the global state (0.2 ms per
+    agent per step). Other noise processes run as written, inside the swapped stream.
+    """
+    normal = rng.np_random.normal
+    if type(noise) is NormalActionNoise:
+        return normal(noise._mu, noise._sigma).astype(noise._dtype)
+    if isinstance(noise, VectorizedActionNoise) and all(type(n) is NormalActionNoise for n in noise.noises):
+        return np.stack([normal(n._mu, n._sigma).astype(n._dtype) for n in noise.noises])
+    with rng:
+        return noise()
 
 
 class TeamAlgorithm:
@@ -215,22 +231,20 @@ class TeamAlgorithm:
     def _sample_action(self, learner: OffPolicyAlgorithm, obs: np.ndarray) -> np.ndarray:
         """Exploration action of one agent for every world, normalized to [-1, 1].
 
-        Runs inside the agent's random stream. The policy is called directly: SB3's ``predict``
-        walks every module to set eval mode on each call, which here cost more than the forward.
-        The policies' action space is the normalized box, so no unscaling is needed.
+        Every draw comes from the agent's own streams. The policy is called directly: SB3's
+        ``predict`` walks every module to set eval mode on each call, which here cost more than
+        the forward. The policies' action space is the normalized box, so no unscaling is needed.
         """
         dim = int(np.prod(learner.action_space.shape))
-        warmup = learner.num_timesteps < learner.learning_starts
-        # numpy draws only for warm-up actions and SB3 action noise: skip its costly state swap otherwise.
-        with learner.team_rng.scope(numpy=warmup or learner.action_noise is not None):
-            if warmup:
-                return np.random.uniform(-1.0, 1.0, size=(len(obs), dim)).astype(np.float32)
-            with th.no_grad():
-                action = learner.policy._predict(th.as_tensor(obs, device=learner.device), deterministic=False)
-            action = action.cpu().numpy().astype(np.float32).reshape(len(obs), dim)
-            if learner.action_noise is not None:
-                action = np.clip(action + learner.action_noise(), -1.0, 1.0)
-            return action
+        rng = learner.team_rng
+        if learner.num_timesteps < learner.learning_starts:
+            return rng.np_random.uniform(-1.0, 1.0, size=(len(obs), dim)).astype(np.float32)
+        with rng.scope(numpy=False), th.no_grad():
+            action = learner.policy._predict(th.as_tensor(obs, device=learner.device), deterministic=False)
+        action = action.cpu().numpy().astype(np.float32).reshape(len(obs), dim)
+        if learner.action_noise is not None:
+            action = np.clip(action + _draw_noise(learner.action_noise, rng), -1.0, 1.0)
+        return action
 
     def predict(
         self,
