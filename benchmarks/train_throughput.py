@@ -140,10 +140,17 @@ def main() -> None:
         print(f"{name:<46}{rate:>14,.0f}{rate / base:>8.2f}")
 
     print("\nOne run of the paper's protocol (1M joint steps, 3 x 5,000 gradient steps, 500 eval episodes):")
-    for label, key in (("n_envs=1", "team runner br-TD3, 3 agents, n_envs=1"),
-                       ("n_envs=64", "team runner br-TD3, 3 agents, n_envs=64")):
-        for algo, g in (("br-TD3", grads["br-TD3 agent (dyadic, N=3)"]), ("br-SAC", grads["br-SAC agent (dyadic, N=3)"])):
-            print(f"  {algo:<7} {label:<10} ~{protocol_hours(collect[key], g):.2f} h")
+    # br-TD3 explores with Gaussian noise (the configs' setting), br-SAC by sampling its policy.
+    one, noisy, many = (collect[k] for k in ("team runner br-TD3, 3 agents, n_envs=1",
+                                             "  the same with Gaussian action noise",
+                                             "team runner br-TD3, 3 agents, n_envs=64"))
+    for algo, label, rate, g in (
+        ("br-TD3", "n_envs=1", noisy, grads["br-TD3 agent (dyadic, N=3)"]),
+        ("br-SAC", "n_envs=1", one, grads["br-SAC agent (dyadic, N=3)"]),
+        ("br-TD3", "n_envs=64", many, grads["br-TD3 agent (dyadic, N=3)"]),
+        ("br-SAC", "n_envs=64", many, grads["br-SAC agent (dyadic, N=3)"]),
+    ):
+        print(f"  {algo:<7} {label:<10} ~{protocol_hours(rate, g):.2f} h")
 
 
 if __name__ == "__main__":
