@@ -42,3 +42,22 @@ def assert_same_parameters(a: dict[str, th.Tensor], b: dict[str, th.Tensor]) -> 
     assert a.keys() == b.keys()
     for k in a:
         assert th.equal(a[k], b[k]), f"parameter {k} differs"
+
+
+def save_load_round_trip(model: Any, tmp_path: Any, optimizer_of: str) -> Any:
+    """Save ``model``, load it on a fresh single env and check it is the same team: identical
+    deterministic actions, identical parameters, and the state of ``learner.{optimizer_of}.optimizer``
+    restored (SB3 silently drops optimizers missing from ``_get_torch_save_params``). Returns it."""
+    obs = first_obs(make_env("single"), seed=3)
+    before, _ = model.predict(obs, deterministic=True)
+    model.save(tmp_path / "team")
+    loaded = type(model).load(tmp_path / "team", env=make_env("single"))
+    after, _ = loaded.predict(obs, deterministic=True)
+    for name in before:
+        np.testing.assert_array_equal(before[name], after[name])
+    for name in model.agents:
+        assert_same_parameters(parameters_of(model, name), parameters_of(loaded, name))
+        original = getattr(model.agents[name], optimizer_of).optimizer.state_dict()["state"]
+        restored = getattr(loaded.agents[name], optimizer_of).optimizer.state_dict()["state"]
+        assert original.keys() == restored.keys() and len(original) > 0
+    return loaded

@@ -7,7 +7,7 @@ import pytest
 import torch as th
 from stable_baselines3 import SAC, TD3
 from stable_baselines3.common.noise import NormalActionNoise
-from team_helpers import TINY, assert_same_parameters, first_obs, make_env, parameters_of
+from team_helpers import TINY, assert_same_parameters, first_obs, make_env, parameters_of, save_load_round_trip
 
 import envs
 import sb3_br
@@ -237,22 +237,10 @@ def test_smoke_matrix(team_cls, env_kind):
 def test_save_load_gives_identical_deterministic_actions(team_cls, tmp_path):
     model = team_cls("MlpPolicy", make_env("single"), seed=1, **TINY)
     model.learn(80)
-    obs = first_obs(make_env("single"), seed=3)
-    before, _ = model.predict(obs, deterministic=True)
-    model.save(tmp_path / "team")
     model.save_replay_buffer(tmp_path / "buffers.pkl")
-    loaded = team_cls.load(tmp_path / "team", env=make_env("single"))
-    after, _ = loaded.predict(obs, deterministic=True)
-    for name in before:
-        np.testing.assert_array_equal(before[name], after[name])
-    for name in model.agents:
-        assert_same_parameters(parameters_of(model, name), parameters_of(loaded, name))
-        original = model.agents[name].critic.optimizer.state_dict()["state"]
-        assert original.keys() == loaded.agents[name].critic.optimizer.state_dict()["state"].keys()
-        assert len(original) > 0
+    loaded = save_load_round_trip(model, tmp_path, optimizer_of="critic")
     # Training goes on exactly as it would have: networks, optimizers and random streams came back.
     loaded.load_replay_buffer(tmp_path / "buffers.pkl")
-    loaded.set_logger(model.logger)  # a loaded team's learners get their logger in learn(); here, directly
     model.train_agents(3)
     loaded.train_agents(3)
     for name in model.agents:

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-import torch as th
 from stable_baselines3.common.callbacks import BaseCallback, StopTrainingOnRewardThreshold
 from team_helpers import TINY
 
@@ -17,13 +16,7 @@ from sb3_br.common.callbacks import TeamEvalCallback, TrialEvalCallback
 EASY = {"n_agents": 2, "max_cycles": 10, "goal_radius": 0.6, "static_goals": True, "goals": [[0.0, 0.0], [0.3, 0.3]]}
 
 
-@pytest.fixture(autouse=True, scope="module")
-def one_torch_thread():
-    """Tiny networks on shared cores: one torch thread (restored afterwards)."""
-    before = th.get_num_threads()
-    th.set_num_threads(1)
-    yield
-    th.set_num_threads(before)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 def team(n_envs: int = 1, cls: type = BRTD3, **kwargs) -> BRTD3:

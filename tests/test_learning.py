@@ -8,7 +8,6 @@ numbers are the same at every run.
 from __future__ import annotations
 
 import pytest
-import torch as th
 
 import envs
 from sb3_br import BRSAC, BRTD3, ITD3, MADDPG
@@ -18,13 +17,7 @@ from sb3_br.common.presets import EASY_ENV_ID, EASY_LEARNER, EASY_N_ENVS, EASY_W
 EVAL_EPISODES, EVAL_SEED = 50, 123
 
 
-@pytest.fixture(autouse=True)
-def one_thread():
-    """Small networks: one torch thread is faster than two contending for 2 cores."""
-    threads = th.get_num_threads()
-    th.set_num_threads(1)
-    yield
-    th.set_num_threads(threads)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 @pytest.mark.slow

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback, StopTrainingOnMaxEpisodes
 from stable_baselines3.common.noise import NormalActionNoise
-from team_helpers import TINY, assert_same_parameters, first_obs, make_env, parameters_of
+from team_helpers import TINY, assert_same_parameters, first_obs, make_env, parameters_of, save_load_round_trip
 
 import envs
 from sb3_br import BRSAC, BRTD3
@@ -56,25 +56,11 @@ def test_mpe2_actions_live_in_zero_one():
 @pytest.mark.parametrize("br_mode", ["dyadic", "nature"])
 @pytest.mark.parametrize("team_cls", BR_TEAMS)
 def test_save_load_gives_identical_deterministic_actions(team_cls, br_mode, tmp_path):
-    env = make_env("single")
-    model = team_cls("MlpPolicy", env, br_mode=br_mode, seed=1, **TINY)
+    model = team_cls("MlpPolicy", make_env("single"), br_mode=br_mode, seed=1, **TINY)
     model.learn(80)
-    obs = first_obs(make_env("single"), seed=3)
-    before, _ = model.predict(obs, deterministic=True)
-    model.save(tmp_path / "team")
-    assert (tmp_path / "team.zip").exists()
+    loaded = save_load_round_trip(model, tmp_path, optimizer_of="br")
     with zipfile.ZipFile(tmp_path / "team.zip") as zf:
         assert {"team.json", "team.pkl", "agents/agent_0.zip", "agents/agent_1.zip"} <= set(zf.namelist())
-    loaded = team_cls.load(tmp_path / "team", env=make_env("single"))
-    after, _ = loaded.predict(obs, deterministic=True)
-    for name in before:
-        np.testing.assert_array_equal(before[name], after[name])
-    for name in model.agents:
-        assert_same_parameters(parameters_of(model, name), parameters_of(loaded, name))
-        # Extra optimizers come back too (SB3 drops what _get_torch_save_params does not list).
-        original = model.agents[name].br.optimizer.state_dict()["state"]
-        restored = loaded.agents[name].br.optimizer.state_dict()["state"]
-        assert original.keys() == restored.keys() and len(original) > 0
     assert loaded.br_mode == br_mode
     # The loaded team keeps learning.
     loaded.learn(40)

@@ -6,7 +6,6 @@ import pathlib
 
 import numpy as np
 import pytest
-import torch as th
 import yaml
 from zoo_helpers import TINY_ENV, TINY_PARAMS, call_main, run_cli
 
@@ -17,13 +16,7 @@ ENV_KEY = "CooperativeCollectionStatic-v0"
 N_STEPS = 300
 
 
-@pytest.fixture(autouse=True, scope="module")
-def one_torch_thread():
-    """In-process CLI calls: one torch thread, as the subprocesses get (restored afterwards)."""
-    before = th.get_num_threads()
-    th.set_num_threads(1)
-    yield
-    th.set_num_threads(before)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 @pytest.fixture(scope="module")
