@@ -7,7 +7,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from sb3_br.common.vec_env import MultiAgentVecEnv, as_team_env
+from sb3_br.common.vec_env import as_team_env
 
 
 class TeamPolicy(Protocol):
@@ -27,9 +27,7 @@ class RandomTeam:
     """
 
     def __init__(self, env: Any, seed: int | None = None) -> None:
-        team_env = env if isinstance(env, MultiAgentVecEnv) else None
-        if team_env is None:
-            team_env = as_team_env(env)
+        team_env = as_team_env(env)
         self.agent_names = list(team_env.agents)
         self.env_action_spaces = dict(team_env.env_action_spaces)
         self.rng = np.random.default_rng(seed)

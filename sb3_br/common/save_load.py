@@ -19,6 +19,7 @@ import pathlib
 import pickle
 import tempfile
 import zipfile
+from collections import deque
 from collections.abc import Callable
 from typing import IO, TYPE_CHECKING, Any
 
@@ -108,8 +109,6 @@ def load_team(
         team.__dict__.update(state)
         team.__dict__.update(env=None, agents={}, _logger=None, _last_obs=None)
         team.device = device
-        from collections import deque
-
         team.ep_info_buffer = deque(maxlen=team.stats_window_size)
         if env is not None:
             team_env = as_team_env(env)
