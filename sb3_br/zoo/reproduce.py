@@ -13,12 +13,11 @@ the measured ones) and ``figure3.png`` are written from every finished run of th
 from __future__ import annotations
 
 import json
-import multiprocessing
 import pathlib
 import shutil
 import sys
 import time
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures import FIRST_COMPLETED, wait
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -29,6 +28,7 @@ from sb3_br.zoo.config import RunConfig, load_run_config
 from sb3_br.zoo.exp_manager import ExperimentManager, TrainOptions
 from sb3_br.zoo.plots import figure3, load_evaluations, team_reward_curve
 from sb3_br.zoo.utils import ZooError, write_text
+from sb3_br.zoo.workers import worker_pool
 
 GOAL_SETTINGS = {"random": "CooperativeCollection-v0", "static": "CooperativeCollectionStatic-v0"}
 DONE_FILE = "done.json"
@@ -214,8 +214,8 @@ def reproduce(opts: ReproduceOptions) -> tuple[pathlib.Path, pathlib.Path]:
             for i in pending:
                 finished(i, run_one(specs[i], opts.device))
         else:
-            context = multiprocessing.get_context("spawn")  # fresh interpreters: no forked torch state
-            with ProcessPoolExecutor(max_workers=min(opts.n_jobs, len(pending)), mp_context=context) as pool:
+            # Spawned workers that end with this process (SIGTERM or kill -9): no run trains on unwatched.
+            with worker_pool(min(opts.n_jobs, len(pending))) as pool:
                 futures = {pool.submit(run_one, specs[i], opts.device, True): i for i in pending}
                 while futures:
                     done, _ = wait(futures, return_when=FIRST_COMPLETED)
