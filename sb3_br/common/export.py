@@ -1,0 +1,269 @@
+"""Per-robot deployment: each agent's actor alone as ONNX, with a small json describing its use.
+
+Execution is decentralized (``docs/algorithms.md``): agent i acts from its own observation ``s_i``
+through its actor ``π_i`` alone; the critics, the best-response networks of br-AC (Eqs. 17, 18)
+and the centralized critics of MADDPG/MASAC serve training only. So a robot needs only its own
+actor: :func:`export_team` writes, for every agent,
+
+- ``{agent}.onnx``: input ``obs`` ``(batch, *obs_shape)`` float32, output ``action``
+  ``(batch, *action_shape)`` in the env's own bounds; the batch dimension is dynamic. The graph
+  holds what :meth:`~sb3_br.common.team.TeamAlgorithm.predict` does with ``deterministic=True``:
+  the policy's preprocessing and features extractor, the actor, and the map from [-1, 1] to
+  ``[low, high]``.
+- ``{agent}.json``: the agent, the agent order, the algorithm, the spaces, the ONNX names and
+  shapes, the sb3-br version and the opset (read back with :func:`sb3_br.robot.read_spec`).
+
+The deterministic action is the actor's output for the TD3 family (br-TD3, MADDPG, ITD3: a tanh
+layer) and ``tanh(mean)`` of the squashed Gaussian for the SAC family (br-SAC, MASAC, ISAC).
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import os
+import pathlib
+import re
+import tempfile
+import warnings
+from typing import IO, TYPE_CHECKING, Any
+
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.sac.policies import SACPolicy
+from stable_baselines3.td3.policies import TD3Policy
+from torch import nn
+
+from sb3_br.robot import FORMAT, FORMAT_VERSION, decode_bounds, load_robot, read_spec
+
+try:  # the helper's home after the move of the common utilities; save_load before it
+    from sb3_br.common.utils import atomic_write
+except ImportError:
+    from sb3_br.common.save_load import atomic_write
+
+if TYPE_CHECKING:
+    from sb3_br.common.team import TeamAlgorithm
+
+__all__ = ["DEFAULT_OPSET", "box_from_spec", "export_team", "load_robot", "read_spec"]
+
+DEFAULT_OPSET = 17
+INPUT_NAME = "obs"
+OUTPUT_NAME = "action"
+# An agent name becomes a file name: keep it to characters that are safe on every file system.
+_SAFE_NAME = re.compile(r"^[A-Za-z0-9_.-]+$")
+
+
+class DeployedActor(nn.Module):
+    """Agent i's deterministic actor in the env's bounds: ``low + (a + 1) * (high - low) / 2``.
+
+    :param actor: the learner's SB3 actor (``TD3`` ``Actor`` or ``SAC`` ``Actor``)
+    :param squashed_gaussian: True for a SAC actor (``a = tanh(mean)``), False for a TD3 one
+    :param action_space: the env's own action space of the agent (finite bounds)
+    """
+
+    def __init__(self, actor: nn.Module, squashed_gaussian: bool, action_space: spaces.Box) -> None:
+        super().__init__()
+        self.actor = actor
+        self.squashed_gaussian = squashed_gaussian
+        self.action_shape = tuple(action_space.shape)
+        # float32 as team.predict computes them: (high - low) first, then the affine map.
+        self.register_buffer("low", th.as_tensor(np.asarray(action_space.low, dtype=np.float32).reshape(-1)))
+        self.register_buffer(
+            "span", th.as_tensor(np.asarray(action_space.high - action_space.low, dtype=np.float32).reshape(-1))
+        )
+
+    def forward(self, obs: th.Tensor) -> th.Tensor:
+        """Actions ``(batch, *action_shape)`` in the env's bounds for observations ``(batch, *obs_shape)``."""
+        if self.squashed_gaussian:
+            mean, _, _ = self.actor.get_action_dist_params(obs)
+            normalized = th.tanh(mean)  # the mode of the squashed Gaussian (SB3's deterministic action)
+        else:
+            normalized = self.actor(obs)
+        action = self.low + (normalized + 1.0) * self.span / 2.0
+        if len(self.action_shape) != 1:
+            action = action.reshape(-1, *self.action_shape)
+        return action
+
+
+def _encode_bounds(values: np.ndarray) -> Any:
+    """Bounds as nested lists; infinite ones as the strings ``"inf"``/``"-inf"`` (json has no infinity)."""
+    out = np.asarray(values, dtype=np.float64).astype(object)
+    out[np.isposinf(values)] = "inf"
+    out[np.isneginf(values)] = "-inf"
+    return out.tolist()
+
+
+def space_spec(space: spaces.Box) -> dict[str, Any]:
+    """A Box as json: ``shape``, ``low``, ``high`` (element-wise) and ``dtype``.
+
+    :param space: the gymnasium Box
+    """
+    return {
+        "shape": list(space.shape),
+        "low": _encode_bounds(space.low),
+        "high": _encode_bounds(space.high),
+        "dtype": np.dtype(space.dtype).name,
+    }
+
+
+def box_from_spec(spec: dict[str, Any]) -> spaces.Box:
+    """The gymnasium Box a :func:`space_spec` describes (exact for float32/float64 bounds).
+
+    :param spec: ``{"shape", "low", "high", "dtype"}`` from ``{agent}.json``
+    """
+    dtype = np.dtype(spec["dtype"])
+    shape = tuple(spec["shape"])
+    low = decode_bounds(spec["low"]).astype(dtype).reshape(shape)
+    high = decode_bounds(spec["high"]).astype(dtype).reshape(shape)
+    return spaces.Box(low=low, high=high, shape=shape, dtype=dtype)
+
+
+def _deployed_actor(model: TeamAlgorithm, name: str) -> DeployedActor:
+    """Agent ``name``'s own actor (not a copy, on its device) wrapped in :class:`DeployedActor`.
+
+    A deep copy is not an option: after training, SB3's SAC actor keeps its last distribution,
+    whose tensors belong to an autograd graph and refuse ``deepcopy``.
+    """
+    policy = model.agents[name].policy
+    if isinstance(policy, SACPolicy):
+        squashed = True
+    elif isinstance(policy, TD3Policy):
+        squashed = False
+    else:
+        raise ValueError(
+            f"Agent {name!r}: cannot export a {type(policy).__name__}; only TD3- and SAC-style actors are supported."
+        )
+    space = model.observation_spaces[name]
+    if not isinstance(space, spaces.Box):
+        raise ValueError(f"Agent {name!r}: observation space must be a Box to export, got {space}.")
+    return DeployedActor(policy.actor, squashed, model.env_action_spaces[name]).to(policy.device)
+
+
+def _onnx_bytes(module: DeployedActor, obs_shape: tuple[int, ...], opset: int) -> bytes:
+    """``module`` as an ONNX model with a dynamic batch axis, traced in eval mode.
+
+    The TorchScript-based exporter runs offline with torch and onnx alone; torch's default
+    (torch.export-based) exporter also needs ``onnxscript``. Its deprecation warning is silenced.
+    The actor's train/eval mode is restored afterwards: the learner is left as it was.
+    """
+    buf = io.BytesIO()
+    dummy = th.zeros((1, *obs_shape), dtype=th.float32, device=module.low.device)
+    was_training = module.actor.training
+    module.actor.set_training_mode(False)
+    try:
+        with warnings.catch_warnings(), th.no_grad():
+            warnings.simplefilter("ignore", DeprecationWarning)
+            th.onnx.export(
+                module,
+                (dummy,),
+                buf,
+                dynamo=False,
+                input_names=[INPUT_NAME],
+                output_names=[OUTPUT_NAME],
+                dynamic_axes={INPUT_NAME: {0: "batch"}, OUTPUT_NAME: {0: "batch"}},
+                opset_version=opset,
+            )
+    finally:
+        module.actor.set_training_mode(was_training)
+    return buf.getvalue()
+
+
+def _check_folder(folder: pathlib.Path) -> None:
+    """Create ``folder`` and prove it writable with a probe file; a one-line ``ValueError`` otherwise."""
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        fd, probe = tempfile.mkstemp(prefix=".export.", suffix=".probe", dir=folder)
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        reason = exc.strerror or type(exc).__name__
+        raise ValueError(f"cannot write the export to folder {str(folder)!r}: {reason}") from None
+
+
+def agent_spec(model: TeamAlgorithm, name: str, opset: int) -> dict[str, Any]:
+    """The content of ``{agent}.json``.
+
+    :param model: the team
+    :param name: the agent
+    :param opset: the ONNX opset the file was written with
+    """
+    from sb3_br import __version__
+
+    learner = model.agents[name]
+    obs_shape = list(model.observation_spaces[name].shape)
+    action_shape = list(model.env_action_spaces[name].shape)
+    settings: dict[str, Any] = {
+        # What predict(..., deterministic=True) does; the graph holds it all.
+        "deterministic": True,
+        "actor": "tanh(mean) of a squashed Gaussian" if isinstance(learner.policy, SACPolicy) else "deterministic tanh",
+        "observation_preprocessing": "cast to float32; the policy's features extractor is inside the graph",
+        "action_mapping": "low + (a + 1) * (high - low) / 2 of the actor's a in [-1, 1], inside the graph",
+        "num_timesteps": int(model.num_timesteps),
+    }
+    if hasattr(learner.policy, "br_mode"):
+        settings["br_mode"] = learner.policy.br_mode
+    return {
+        "format": FORMAT,
+        "format_version": FORMAT_VERSION,
+        "agent": name,
+        "agent_index": model.agent_names.index(name),
+        "agents": list(model.agent_names),
+        "algorithm": type(model).__name__,
+        "learner_class": type(learner).__name__,
+        "policy_class": type(learner.policy).__name__,
+        "observation_space": space_spec(model.observation_spaces[name]),
+        "action_space": space_spec(model.env_action_spaces[name]),
+        "normalized_action_space": space_spec(model.action_spaces[name]),
+        "onnx": {
+            "file": f"{name}.onnx",
+            "input": INPUT_NAME,
+            "output": OUTPUT_NAME,
+            "input_shape": ["batch", *obs_shape],
+            "output_shape": ["batch", *action_shape],
+            "input_dtype": "float32",
+            "output_dtype": "float32",
+            "opset": int(opset),
+        },
+        "settings": settings,
+        "sb3_br_version": __version__,
+    }
+
+
+def export_team(model: TeamAlgorithm, folder: str | os.PathLike, opset: int = DEFAULT_OPSET) -> dict[str, pathlib.Path]:
+    """Write every agent's actor as ``{folder}/{agent}.onnx`` and its description ``{agent}.json``.
+
+    Each file is written to a temporary file and moved into place (``os.replace``): a reader never
+    sees half a file. The model itself is not changed.
+
+    :param model: a team (any of BRTD3, BRSAC, MADDPG, MASAC, ITD3, ISAC)
+    :param folder: output folder (created if missing)
+    :param opset: ONNX opset version
+    :return: agent -> path of its ``.onnx`` file (the ``.json`` beside it: ``path.with_suffix(".json")``)
+    """
+    if isinstance(opset, bool) or not isinstance(opset, int) or opset < 9:
+        raise ValueError(f"opset must be an integer of at least 9, got {opset!r}.")
+    for name in model.agent_names:
+        if not _SAFE_NAME.fullmatch(name) or name in (".", ".."):
+            raise ValueError(f"Agent {name!r}: its name must be a file name of letters, digits, '_', '.' or '-'.")
+    folder = pathlib.Path(folder)
+    # Every actor is converted before anything is written: an error leaves the folder as it was.
+    exported = {}
+    for name in model.agent_names:
+        module = _deployed_actor(model, name)
+        exported[name] = (_onnx_bytes(module, tuple(model.observation_spaces[name].shape), opset),
+                          agent_spec(model, name, opset))
+    _check_folder(folder)
+    paths = {}
+    for name, (onnx_bytes, spec) in exported.items():
+        text = json.dumps(spec, indent=2, allow_nan=False) + "\n"
+        paths[name] = _write_bytes(folder / f"{name}.onnx", onnx_bytes)
+        _write_bytes(folder / f"{name}.json", text.encode())
+    return paths
+
+
+def _write_bytes(path: pathlib.Path, data: bytes) -> pathlib.Path:
+    def write(f: IO[bytes]) -> None:
+        f.write(data)
+
+    return atomic_write(path, write)
