@@ -3,6 +3,7 @@
     sb3-br train --algo br_td3 --env CooperativeCollection-v0 --seed 0 [-n N] [-params key:value ...]
     sb3-br train --algo br_td3 --env CooperativeCollection-v0 -optimize --n-trials 20 --storage study.log
     sb3-br enjoy --algo br_td3 --env CooperativeCollection-v0 -f logs [--exp-id 0] [--load-best] [--gif out.gif]
+    sb3-br export --algo br_td3 --env CooperativeCollection-v0 -f logs [--exp-id 0] [--load-best] -o deploy
     sb3-br plot --algos br_td3 br_sac --env CooperativeCollection-v0 -f logs -o curves.png
     sb3-br reproduce -f reproduction [--algos ...] [--seeds 0 1 ...] [--budget 0.001] [--n-jobs 2]
 
@@ -94,6 +95,20 @@ def _enjoy_parser(sub: Any) -> None:
     p.set_defaults(func=_enjoy)
 
 
+def _export_parser(sub: Any) -> None:
+    p = sub.add_parser("export", help="write each agent's actor as {agent}.onnx with {agent}.json (one robot each)")
+    p.add_argument("--algo", default="br_td3", help="algorithm of the run (sb3_br.algos.ALGOS)")
+    p.add_argument("--env", default="CooperativeCollection-v0", help="env id or config variant of the run")
+    p.add_argument("-f", "--log-folder", default="logs", help="log folder of sb3-br train")
+    p.add_argument("--exp-id", type=int, default=0, help="run number (0: latest)")
+    p.add_argument("--load-best", action="store_true", help="export best_model.zip instead of the final model")
+    p.add_argument("--load-checkpoint", type=int, default=None, metavar="N", help="export rl_model_{N}_steps.zip")
+    p.add_argument("-o", "--output", default="deploy", metavar="FOLDER", help="folder of the .onnx and .json files")
+    p.add_argument("--opset", type=int, default=17, help="ONNX opset version")
+    p.add_argument("--device", default="cpu", help="torch device to load the model on")
+    p.set_defaults(func=_export)
+
+
 def _plot_parser(sub: Any) -> None:
     p = sub.add_parser("plot", help="learning curves from evaluations.npz as PNG")
     p.add_argument("--algos", nargs="+", required=True)
@@ -124,7 +139,7 @@ def build_parser() -> argparse.ArgumentParser:
     """The parser of every subcommand."""
     parser = _Parser(prog=PROG, description="rl-zoo style training, tuning and reproduction of br-AC teams.")
     sub = parser.add_subparsers(dest="command", parser_class=_Parser)
-    for add in (_train_parser, _enjoy_parser, _plot_parser, _reproduce_parser):
+    for add in (_train_parser, _enjoy_parser, _export_parser, _plot_parser, _reproduce_parser):
         add(sub)
     return parser
 
@@ -181,6 +196,16 @@ def _enjoy(args: argparse.Namespace, argv: Sequence[str]) -> int:
         algo=args.algo, env=args.env, log_folder=args.log_folder, exp_id=args.exp_id, load_best=args.load_best,
         load_checkpoint=args.load_checkpoint, n_timesteps=args.n_timesteps, gif=args.gif, stochastic=args.stochastic,
         seed=args.seed, env_kwargs=parse_key_values(args.env_kwargs, "--env-kwargs"), device=args.device,
+    ))  # fmt: skip
+    return 0
+
+
+def _export(args: argparse.Namespace, argv: Sequence[str]) -> int:
+    from sb3_br.zoo.export import ExportOptions, export_run
+
+    export_run(ExportOptions(
+        algo=args.algo, env=args.env, log_folder=args.log_folder, exp_id=args.exp_id, load_best=args.load_best,
+        load_checkpoint=args.load_checkpoint, output=args.output, opset=args.opset, device=args.device,
     ))  # fmt: skip
     return 0
 
