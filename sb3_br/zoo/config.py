@@ -16,10 +16,11 @@ Any other key, or a value of the wrong type, is an error naming the key and wher
 from __future__ import annotations
 
 import copy
+import importlib.resources
 import os
 import pathlib
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import yaml
@@ -30,7 +31,26 @@ from sb3_br.common.team import TeamAlgorithm
 from sb3_br.zoo.schema import ZOO_KEYS, describe, eval_kwargs, plain, validate_env_kwargs, validate_hyperparams
 from sb3_br.zoo.utils import ZooError, first_line
 
-CONFIG_DIR = pathlib.Path(__file__).resolve().parents[2] / "zoo_configs"
+if TYPE_CHECKING:
+    try:
+        from importlib.resources.abc import Traversable
+    except ImportError:  # Python 3.10
+        from importlib.abc import Traversable
+
+
+def _shipped_configs() -> Traversable:
+    """The ``zoo_configs`` resource package shipped in the distribution (any install, any cwd).
+
+    An editable install made before ``zoo_configs`` became a package does not map it; there the
+    folder beside ``sb3_br`` in the source tree is the same files.
+    """
+    try:
+        return importlib.resources.files("zoo_configs")
+    except ModuleNotFoundError:
+        return pathlib.Path(__file__).resolve().parents[2] / "zoo_configs"
+
+
+CONFIG_DIR = _shipped_configs()
 DEFAULT_KEY = "default"
 
 # ---------------------------------------------------------------------------- run configuration
@@ -48,7 +68,7 @@ class RunConfig:
     algo: str
     env_key: str
     env_id: str
-    config_file: pathlib.Path
+    config_file: pathlib.Path | Traversable
     hyperparams: dict[str, Any]
 
     @property
@@ -119,12 +139,16 @@ def _make_noise(noise_type: str, std: float, dim: int) -> Any:
     return cls(mean=np.zeros(dim), sigma=std * np.ones(dim))
 
 
-def config_file_for(algo: str, conf_file: str | os.PathLike | None = None) -> pathlib.Path:
-    """The YAML file of ``algo``: ``conf_file`` when given, else ``zoo_configs/{algo}.yml``."""
-    return pathlib.Path(conf_file) if conf_file is not None else CONFIG_DIR / f"{algo}.yml"
+def config_file_for(algo: str, conf_file: str | os.PathLike | None = None) -> pathlib.Path | Traversable:
+    """The YAML file of ``algo``: the user's ``conf_file`` when given (a folder means
+    ``{conf_file}/{algo}.yml``), else the shipped ``zoo_configs/{algo}.yml`` (:data:`CONFIG_DIR`)."""
+    if conf_file is None:
+        return CONFIG_DIR / f"{algo}.yml"
+    path = pathlib.Path(conf_file)
+    return path / f"{algo}.yml" if path.is_dir() else path
 
 
-def read_yaml(path: pathlib.Path) -> dict[str, Any]:
+def read_yaml(path: pathlib.Path | Traversable) -> dict[str, Any]:
     """A YAML file whose top level is a mapping; a one-line ``ZooError`` otherwise."""
     if not path.is_file():
         raise ZooError(f"config file {path} not found")
