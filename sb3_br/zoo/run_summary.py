@@ -1,0 +1,241 @@
+"""The benchmark's per-run record: :class:`RunSummary`, one JSON file per finished run.
+
+Layout of a results folder (``docs/results/{study}`` for the committed benchmark)::
+
+    {setting}/random.json                          the random team's mean return in the setting
+    {setting}/{label}/seed_{seed}.json             a RunSummary (RunSummary.to_json)
+    {setting}/{label}/seed_{seed}.evaluations.npz  the run's evaluations.npz, for the learning curves
+
+:func:`collect_run` turns a finished ``reproduce``-style run folder (``done.json`` +
+``evaluations.npz``) into its summary; :mod:`sb3_br.zoo.stats` aggregates a folder of them.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import pathlib
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+from sb3_br.zoo.plots import load_evaluations
+from sb3_br.zoo.utils import write_text
+
+try:  # atomic_write is moving from save_load to utils
+    from sb3_br.common.utils import atomic_write  # type: ignore[attr-defined]
+except ImportError:
+    from sb3_br.common.save_load import atomic_write
+
+# One greedy evaluation is a handful of episodes of one policy snapshot: its success rate and return
+# jump from one evaluation to the next, so a run's final score is the mean of its last K.
+FINAL_K = 5
+RANDOM_FILE = "random.json"
+SUMMARY_FORMAT = 1
+_SUMMARY_KEYS = ("label", "setting", "seed", "success_rate", "team_return", "d_ev", "d_ex", "agent_returns",
+                 "wall_time_s", "n_timesteps", "final_k", "n_evaluations", "evaluations")
+
+
+@dataclasses.dataclass(frozen=True)
+class RunSummary:
+    """The numbers of one finished run that the benchmark aggregates.
+
+    :param label: algorithm label (``br_td3-d``, ``maddpg``, ...)
+    :param setting: the benchmark setting (rliable's task)
+    :param seed: the run's seed (rliable's run)
+    :param success_rate: final greedy success rate: mean over the last ``final_k`` evaluations
+    :param team_return: final team return: mean episode return over agents, episodes and the last ``final_k`` evaluations
+    :param d_ev: successful evaluation episodes over the whole run (Table 1's d_ev)
+    :param d_ex: successful exploration episodes over the whole run (Table 1's d_ex)
+    :param agents: agent names, in the order of ``agent_returns``
+    :param agent_returns: each agent's mean episode return over the last ``final_k`` evaluations
+    :param wall_time_s: training wall time, ``None`` when unknown
+    :param n_timesteps: timesteps trained
+    :param final_k: evaluations averaged for the final numbers (``FINAL_K`` or fewer when the run has fewer)
+    :param n_evaluations: evaluations of the run
+    :param evaluations: path of the run's ``evaluations.npz`` relative to the summary's folder, or ``None``
+    """
+
+    label: str
+    setting: str
+    seed: int
+    success_rate: float
+    team_return: float
+    d_ev: int
+    d_ex: int
+    agents: tuple[str, ...]
+    agent_returns: tuple[float, ...]
+    wall_time_s: float | None
+    n_timesteps: int
+    final_k: int
+    n_evaluations: int
+    evaluations: str | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain JSON types; the per-agent returns as ``{agent: return}``."""
+        data = dataclasses.asdict(self)
+        data["agent_returns"] = dict(zip(data.pop("agents"), self.agent_returns))
+        return {"format": SUMMARY_FORMAT, **data}
+
+    def to_json(self, path: str | os.PathLike) -> pathlib.Path:
+        """Write the summary to ``path`` atomically (sorted keys: the same summary gives the same bytes)."""
+        return write_text(path, json.dumps(self.to_dict(), indent=2, sort_keys=True) + "\n")
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any], source: str = "summary") -> RunSummary:
+        """The inverse of :meth:`to_dict`; ``ValueError`` naming the missing or bad key."""
+        for key in _SUMMARY_KEYS:
+            if key not in data:
+                raise ValueError(f"{source}: missing key {key!r}")
+        if data.get("format", SUMMARY_FORMAT) != SUMMARY_FORMAT:
+            raise ValueError(f"{source}: key 'format' is {data['format']!r}, this code reads {SUMMARY_FORMAT}")
+        returns = data["agent_returns"]
+        if not isinstance(returns, Mapping):
+            raise ValueError(f"{source}: key 'agent_returns' must map agent names to returns")
+        try:
+            return cls(
+                label=str(data["label"]), setting=str(data["setting"]), seed=int(data["seed"]),
+                success_rate=float(data["success_rate"]), team_return=float(data["team_return"]),
+                d_ev=int(data["d_ev"]), d_ex=int(data["d_ex"]), agents=tuple(str(a) for a in returns),
+                agent_returns=tuple(float(r) for r in returns.values()),
+                wall_time_s=None if data["wall_time_s"] is None else float(data["wall_time_s"]),
+                n_timesteps=int(data["n_timesteps"]), final_k=int(data["final_k"]),
+                n_evaluations=int(data["n_evaluations"]), evaluations=data["evaluations"],
+            )
+        except (TypeError, ValueError) as e:
+            raise ValueError(f"{source}: {e}") from e
+
+    @classmethod
+    def from_json(cls, path: str | os.PathLike) -> RunSummary:
+        """Read a summary written by :meth:`to_json`."""
+        return cls.from_dict(json.loads(pathlib.Path(path).read_text()), source=os.fspath(path))
+
+    def evaluations_path(self, summary_path: str | os.PathLike) -> pathlib.Path | None:
+        """Where this run's ``evaluations.npz`` is, given where its summary is."""
+        return None if self.evaluations is None else pathlib.Path(summary_path).parent / self.evaluations
+
+
+def summary_path(results: str | os.PathLike, setting: str, label: str, seed: int) -> pathlib.Path:
+    """The summary file of one run: ``{results}/{setting}/{label}/seed_{seed}.json``."""
+    return pathlib.Path(results, setting, label, f"seed_{seed}.json")
+
+
+def summary_from_evaluations(
+    evaluations: str | os.PathLike | Mapping[str, np.ndarray], label: str, setting: str, seed: int,
+    final_k: int = FINAL_K, d_ev: int | None = None, d_ex: int | None = None, wall_time_s: float | None = None,
+    n_timesteps: int | None = None, evaluations_file: str | None = None,
+) -> RunSummary:
+    """Reduce a run's evaluation history (``TeamEvalCallback.evaluations()``) to its summary.
+
+    The final success rate and returns are means over the last ``final_k`` evaluations (all of them
+    when there are fewer): a single greedy evaluation is a few episodes of one snapshot and too noisy
+    to rank runs by. ``d_ev``, ``d_ex`` and ``n_timesteps`` default to the values at the last
+    evaluation; pass the run's final counts (its ``done.json``) when training went on after it.
+
+    :param evaluations: an ``evaluations.npz`` or its arrays
+    :param evaluations_file: the npz path relative to the summary, stored as is
+    """
+    if final_k < 1:
+        raise ValueError(f"final_k must be at least 1, got {final_k}")
+    ev = load_evaluations(evaluations) if isinstance(evaluations, (str, os.PathLike)) else evaluations
+    for key in ("timesteps", "results", "successes", "d_ev", "d_ex"):
+        if key not in ev:
+            raise ValueError(f"evaluations of {label} {setting} seed {seed}: missing key {key!r}")
+    results = np.asarray(ev["results"], dtype=np.float64)
+    successes = np.asarray(ev["successes"], dtype=np.float64)
+    n_evals = len(ev["timesteps"])
+    if n_evals == 0:
+        raise ValueError(f"evaluations of {label} {setting} seed {seed}: no evaluation (key 'timesteps' is empty)")
+    if results.ndim != 3 or len(results) != n_evals:
+        raise ValueError(f"evaluations of {label} {setting} seed {seed}: key 'results' must be (E, episodes, agents) "
+                         f"with E={n_evals}, got shape {results.shape}")
+    if successes.ndim != 2 or len(successes) != n_evals:
+        raise ValueError(f"evaluations of {label} {setting} seed {seed}: key 'successes' must be (E, episodes) "
+                         f"with E={n_evals}, got shape {successes.shape}")
+    k = min(final_k, n_evals)
+    n_agents = results.shape[-1]
+    agents = tuple(str(a) for a in ev["agents"]) if "agents" in ev else tuple(f"agent_{i}" for i in range(n_agents))
+    if len(agents) != n_agents:
+        raise ValueError(f"evaluations of {label} {setting} seed {seed}: key 'agents' names {len(agents)} agents, "
+                         f"'results' has {n_agents}")
+    return RunSummary(
+        label=label, setting=setting, seed=int(seed),
+        success_rate=float(successes[-k:].mean()), team_return=float(results[-k:].mean()),
+        d_ev=int(ev["d_ev"][-1]) if d_ev is None else int(d_ev),
+        d_ex=int(ev["d_ex"][-1]) if d_ex is None else int(d_ex),
+        agents=agents, agent_returns=tuple(float(r) for r in results[-k:].mean(axis=(0, 1))),
+        wall_time_s=wall_time_s, n_timesteps=int(ev["timesteps"][-1]) if n_timesteps is None else int(n_timesteps),
+        final_k=k, n_evaluations=n_evals, evaluations=evaluations_file,
+    )
+
+
+def collect_run(run_folder: str | os.PathLike, results: str | os.PathLike, setting: str,
+                label: str | None = None, seed: int | None = None, final_k: int = FINAL_K) -> pathlib.Path:
+    """Summarize a finished ``reproduce``-style run folder into ``results``; returns the summary's path.
+
+    Reads ``done.json`` (label, seed, final d_ev / d_ex, timesteps, wall time) and ``evaluations.npz``,
+    copies the npz beside the summary (the learning curves need it) and writes the summary.
+
+    :param label: algorithm label; default: the one ``done.json`` records
+    :param seed: default: the one ``done.json`` records
+    """
+    run_folder = pathlib.Path(run_folder)
+    done_file = run_folder / "done.json"
+    if not done_file.is_file():
+        raise ValueError(f"{run_folder}: no done.json (the run has not finished)")
+    done = json.loads(done_file.read_text())
+    recorded = done.get("settings", {})
+    label = recorded.get("label") if label is None else label
+    seed = recorded.get("seed") if seed is None else seed
+    if label is None or seed is None:
+        raise ValueError(f"{done_file}: key 'settings' records no label or seed; pass them")
+    target = summary_path(results, setting, label, seed)
+    npz_name = f"seed_{seed}.evaluations.npz"
+    npz = (run_folder / "evaluations.npz").read_bytes()
+    atomic_write(target.parent / npz_name, lambda f: f.write(npz))
+    summary = summary_from_evaluations(
+        target.parent / npz_name, label, setting, seed, final_k=final_k, d_ev=done.get("d_ev"),
+        d_ex=done.get("d_ex"), wall_time_s=done.get("wall_time_s"), n_timesteps=done.get("num_timesteps"),
+        evaluations_file=npz_name)
+    return summary.to_json(target)
+
+
+def load_summaries(results: str | os.PathLike) -> dict[pathlib.Path, RunSummary]:
+    """Every ``seed_*.json`` under ``results``, by path (sorted); ``ValueError`` on a run found twice."""
+    found: dict[pathlib.Path, RunSummary] = {}
+    seen: dict[tuple[str, str, int], pathlib.Path] = {}
+    for path in sorted(pathlib.Path(results).rglob("seed_*.json")):
+        summary = RunSummary.from_json(path)
+        key = (summary.label, summary.setting, summary.seed)
+        if key in seen:
+            raise ValueError(f"{path}: {summary.label} {summary.setting} seed {summary.seed} is also in {seen[key]}")
+        seen[key] = path
+        found[path] = summary
+    return found
+
+
+def random_team_return(env: Any, n_episodes: int = 100, seed: int = 0) -> float:
+    """The random team's mean team episode return (mean over agents, then episodes) in ``env``."""
+    from sb3_br.common.evaluation import RandomTeam, evaluate_team
+
+    return evaluate_team(RandomTeam(env, seed=seed), env, n_episodes, seed=seed).mean_reward
+
+
+def write_random_baseline(results: str | os.PathLike, setting: str, team_return: float, n_episodes: int,
+                          seed: int) -> pathlib.Path:
+    """Store a setting's random-team return as ``{results}/{setting}/random.json``."""
+    record = {"setting": setting, "team_return": float(team_return), "n_episodes": int(n_episodes), "seed": int(seed)}
+    return write_text(pathlib.Path(results, setting, RANDOM_FILE), json.dumps(record, indent=2, sort_keys=True) + "\n")
+
+
+def load_random_baselines(results: str | os.PathLike) -> dict[str, float]:
+    """Setting -> random-team return, from every ``{results}/{setting}/random.json``."""
+    baselines = {}
+    for path in sorted(pathlib.Path(results).glob(f"*/{RANDOM_FILE}")):
+        record = json.loads(path.read_text())
+        if "team_return" not in record:
+            raise ValueError(f"{path}: missing key 'team_return'")
+        baselines[record.get("setting", path.parent.name)] = float(record["team_return"])
+    return baselines

@@ -1,0 +1,222 @@
+"""The benchmark's statistics on small synthetic summaries with known answers."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import pathlib
+
+import numpy as np
+import pytest
+
+from sb3_br.zoo import stats
+from sb3_br.zoo.stats import RunSummary
+
+REPS = 200  # bootstrap replications: enough for the checks below, fast
+
+
+def _summary(label: str, setting: str, seed: int, success: float = 0.0, ret: float = -50.0, d_ev: int = 0,
+             d_ex: int = 0) -> RunSummary:
+    return RunSummary(label=label, setting=setting, seed=seed, success_rate=success, team_return=ret, d_ev=d_ev,
+                      d_ex=d_ex, agents=("agent_0", "agent_1"), agent_returns=(ret, ret), wall_time_s=1.0,
+                      n_timesteps=1000, final_k=5, n_evaluations=5)
+
+
+def _evaluations(n_evals: int, success_rates: list[float], agent_returns: np.ndarray, episodes: int = 4,
+                 d_ex_last: int = 3) -> dict[str, np.ndarray]:
+    """An ``evaluations.npz``'s arrays: evaluation e has ``success_rates[e]`` and ``agent_returns[e]``."""
+    successes = np.zeros((n_evals, episodes), dtype=bool)
+    for e, rate in enumerate(success_rates):
+        successes[e, : round(rate * episodes)] = True
+    results = np.repeat(np.asarray(agent_returns, dtype=np.float64)[:, None, :], episodes, axis=1)
+    return {"timesteps": 100 * np.arange(1, n_evals + 1), "results": results,
+            "ep_lengths": np.full((n_evals, episodes), 25), "successes": successes,
+            "episodes": 2 * np.arange(1, n_evals + 1), "d_ex": np.linspace(0, d_ex_last, n_evals).astype(np.int64),
+            "d_ev": np.cumsum(successes.sum(axis=1)),
+            "agents": np.array([f"agent_{i}" for i in range(results.shape[-1])])}
+
+
+def _run_folder(path: pathlib.Path, evaluations: dict[str, np.ndarray], label: str, seed: int,
+                **done: object) -> pathlib.Path:
+    """A finished ``reproduce``-style run: ``evaluations.npz`` and ``done.json``."""
+    path.mkdir(parents=True)
+    np.savez(path / "evaluations.npz", **evaluations)
+    record = {"settings": {"label": label, "seed": seed}, "d_ev": int(evaluations["d_ev"][-1]),
+              "d_ex": int(evaluations["d_ex"][-1]), "num_timesteps": int(evaluations["timesteps"][-1]),
+              "wall_time_s": 2.5, **done}
+    (path / "done.json").write_text(json.dumps(record))
+    return path
+
+
+def test_summary_from_evaluations_averages_the_last_k(tmp_path: pathlib.Path) -> None:
+    # 7 evaluations: the first two all successes, the last five 0, 1/4, 2/4, 3/4, 4/4 -> final rate 0.5.
+    returns = np.stack([-10.0 * np.arange(7), -20.0 * np.arange(7)], axis=1)
+    ev = _evaluations(7, [1.0, 1.0, 0.0, 0.25, 0.5, 0.75, 1.0], returns)
+    s = stats.summary_from_evaluations(ev, "br_td3-d", "random", 3)
+    assert s.success_rate == pytest.approx(0.5)
+    assert s.agent_returns == pytest.approx((-40.0, -80.0))  # evaluations 2..6
+    assert s.team_return == pytest.approx(-60.0)
+    assert (s.d_ev, s.d_ex, s.n_timesteps, s.final_k, s.n_evaluations) == (4 + 4 + 10, 3, 700, 5, 7)
+    assert stats.summary_from_evaluations(ev, "br_td3-d", "random", 3, final_k=1).success_rate == 1.0
+    short = stats.summary_from_evaluations(ev, "br_td3-d", "random", 3, final_k=10)  # fewer than K: all of them
+    assert short.final_k == 7 and short.success_rate == pytest.approx(4.5 / 7)
+
+    # collect_run: the npz travels beside the summary, done.json's final counts win over the last evaluation's.
+    run = _run_folder(tmp_path / "run", ev, "br_td3-d", 3, d_ex=11, num_timesteps=750)
+    path = stats.collect_run(run, tmp_path / "results", "random")
+    assert path == tmp_path / "results" / "random" / "br_td3-d" / "seed_3.json"
+    loaded = RunSummary.from_json(path)
+    assert loaded == dataclasses.replace(s, d_ex=11, n_timesteps=750, wall_time_s=2.5,
+                                         evaluations="seed_3.evaluations.npz")
+    npz = loaded.evaluations_path(path)
+    assert npz is not None and npz.read_bytes() == (run / "evaluations.npz").read_bytes()
+    assert json.loads(path.read_text())["agent_returns"] == {"agent_0": -40.0, "agent_1": -80.0}
+
+
+def test_bad_summaries_are_refused(tmp_path: pathlib.Path) -> None:
+    path = _summary("maddpg", "random", 0).to_json(tmp_path / "seed_0.json")
+    data = json.loads(path.read_text())
+    del data["d_ev"]
+    path.write_text(json.dumps(data))
+    with pytest.raises(ValueError, match="missing key 'd_ev'"):
+        RunSummary.from_json(path)
+    ev = _evaluations(3, [0.0] * 3, np.zeros((3, 2)))
+    with pytest.raises(ValueError, match="key 'results'"):
+        stats.summary_from_evaluations({**ev, "results": ev["results"][..., 0]}, "maddpg", "random", 0)
+    with pytest.raises(ValueError, match="no evaluation"):
+        stats.summary_from_evaluations(_evaluations(0, [], np.zeros((0, 2))), "maddpg", "random", 0)
+    uneven = [_summary("masac", "a", 0), _summary("masac", "a", 1), _summary("masac", "b", 0)]
+    with pytest.raises(ValueError, match="'masac': unequal runs per setting"):
+        stats.aggregate(uneven, "success_rate", reps=REPS)
+    twice = tmp_path / "twice"
+    _summary("masac", "a", 0).to_json(stats.summary_path(twice, "a", "masac", 0))
+    _summary("masac", "a", 0).to_json(twice / "elsewhere" / "seed_0.json")
+    with pytest.raises(ValueError, match="masac a seed 0 is also in"):
+        stats.load_summaries(twice)
+
+
+def test_iqm_is_the_interquartile_mean() -> None:
+    rates = {"a": [0.9, 0.1, 0.4, 0.0], "b": [1.0, 0.3, 0.5, 0.2]}
+    summaries = [_summary("br_sac-n", st, seed, success=r) for st, values in rates.items()
+                 for seed, r in enumerate(values)]
+    agg = stats.aggregate(summaries, "success_rate", reps=REPS)["br_sac-n"]
+    # 8 scores sorted: 0.0 0.1 | 0.2 0.3 0.4 0.5 | 0.9 1.0: the middle half's mean.
+    assert agg.iqm == pytest.approx((0.2 + 0.3 + 0.4 + 0.5) / 4)
+    assert agg.mean == pytest.approx(3.4 / 8)
+    assert (agg.n_runs, agg.n_tasks) == (4, 2)
+    assert agg.iqm_low <= agg.iqm <= agg.iqm_high and agg.mean_low <= agg.mean <= agg.mean_high
+    # One task: the IQM of that setting's four runs alone (trim one each side).
+    only_b = stats.aggregate(summaries, "success_rate", settings=["b"], reps=REPS)["br_sac-n"]
+    assert only_b.iqm == pytest.approx((0.3 + 0.5) / 2) and only_b.n_tasks == 1
+
+
+def test_interval_contains_the_true_value_and_shrinks_with_more_runs() -> None:
+    rng = np.random.default_rng(0)
+    true_value = -50.0  # the mean, median and IQM of the symmetric N(-50, 5)
+
+    def draw(n_seeds: int, n_settings: int = 3) -> list[RunSummary]:
+        return [_summary("itd3", f"s{t}", seed, ret=float(rng.normal(true_value, 5.0)))
+                for t in range(n_settings) for seed in range(n_seeds)]
+
+    few, many = (stats.aggregate(draw(n), "team_return", reps=REPS)["itd3"] for n in (5, 60))
+    for agg in (few, many):
+        assert agg.iqm_low < true_value < agg.iqm_high
+        assert agg.mean_low < true_value < agg.mean_high
+    assert many.iqm_high - many.iqm_low < 0.5 * (few.iqm_high - few.iqm_low)  # about 1/sqrt(12)
+    # Coverage over independent draws: near the nominal 95% (percentile intervals run a little short).
+    covered = [(a.iqm_low < true_value < a.iqm_high) for a in
+               (stats.aggregate(draw(10, 2), "team_return", reps=REPS)["itd3"] for _ in range(40))]
+    assert 0.8 <= np.mean(covered) <= 1.0
+
+
+def test_bootstrap_is_seeded_and_leaves_numpy_global_state_alone() -> None:
+    rng = np.random.default_rng(1)
+    summaries = [_summary(lb, st, seed, success=float(rng.random())) for lb in ("maddpg", "masac")
+                 for st in ("a", "b") for seed in range(5)]
+    np.random.seed(123)
+    expected_next = np.random.random()
+    np.random.seed(123)
+    first = stats.aggregate(summaries, "success_rate", reps=REPS)
+    assert np.random.random() == expected_next  # the global generator is put back
+    assert stats.aggregate(summaries, "success_rate", reps=REPS) == first
+    other_seed = stats.aggregate(summaries, "success_rate", reps=REPS, seed=1)
+    assert other_seed["maddpg"].iqm == first["maddpg"].iqm and other_seed != first
+    # Each algorithm's interval is its own: the same without the other row.
+    alone = stats.aggregate([s for s in summaries if s.label == "masac"], "success_rate", reps=REPS)
+    assert alone["masac"] == first["masac"]
+
+
+def test_event_totals_sum_over_seeds() -> None:
+    summaries = [_summary("br_td3-n", "a", 0, d_ev=2, d_ex=10), _summary("br_td3-n", "a", 1, d_ev=5, d_ex=30),
+                 _summary("br_td3-n", "b", 0, d_ev=1, d_ex=4), _summary("isac", "a", 0, d_ev=0, d_ex=7)]
+    assert stats.event_totals(summaries) == {("br_td3-n", "a"): (7, 40, 2), ("br_td3-n", "b"): (1, 4, 1),
+                                             ("isac", "a"): (0, 7, 1)}
+    table = stats.events_table(summaries)
+    assert "| br-TD3-n | 7 / 40 | 1 / 4 |" in table and "| ISAC | 0 / 7 | — |" in table
+
+
+def test_normalized_return_maps_random_to_0_and_best_to_1() -> None:
+    summaries = [_summary("maddpg", "a", 0, ret=-100.0), _summary("maddpg", "a", 1, ret=-70.0),
+                 _summary("masac", "a", 0, ret=-40.0), _summary("masac", "b", 0, ret=-5.0)]
+    random_returns = {"a": -100.0, "b": -10.0}
+    bounds = stats.normalization_bounds(summaries, random_returns)
+    assert bounds == {"a": (-100.0, -40.0), "b": (-10.0, -5.0)}
+    assert [stats.normalized_return(s, bounds) for s in summaries] == pytest.approx([0.0, 0.5, 1.0, 1.0])
+    matrix = stats.score_matrix(summaries, "maddpg", "normalized_return", ["a"], random_returns)
+    assert matrix.shape == (2, 1) and matrix[:, 0] == pytest.approx([0.0, 0.5])
+    with pytest.raises(ValueError, match="setting 'b': no random-team return"):
+        stats.normalization_bounds(summaries, {"a": -100.0})
+    with pytest.raises(ValueError, match="setting 'b': no run beats the random team"):
+        stats.normalization_bounds(summaries, {"a": -100.0, "b": 0.0})
+
+
+def _write_results(results: pathlib.Path, tmp_path: pathlib.Path) -> list[pathlib.Path]:
+    """2 algorithms x 2 settings x 3 seeds of synthetic runs collected into ``results`` (and one
+    algorithm with a single setting), with each setting's random-team return."""
+    rng = np.random.default_rng(7)
+    paths = []
+    for setting in ("random", "static"):
+        stats.write_random_baseline(results, setting, -120.0, n_episodes=20, seed=0)
+        for label, skill in (("br_td3-d", 0.7), ("maddpg", 0.3), ("isac", 0.5)):
+            if label == "isac" and setting == "static":
+                continue
+            for seed in range(3):
+                rates = np.clip(skill * np.linspace(0.2, 1.0, 9) + 0.1 * rng.standard_normal(9), 0, 1)
+                returns = -100 + 40 * skill + rng.normal(0, 3, (9, 3))
+                run = _run_folder(tmp_path / "runs" / setting / label / str(seed), _evaluations(9, list(rates), returns),
+                                  label, seed)
+                paths.append(stats.collect_run(run, results, setting))
+    return paths
+
+
+def test_benchmark_report_is_regenerated_identically_and_follows_the_summaries(tmp_path: pathlib.Path) -> None:
+    results = tmp_path / "results"
+    paths = _write_results(results, tmp_path)
+    first = stats.write_benchmark_report(results, tmp_path / "out", reps=REPS)
+    text = first["benchmark"].read_text()
+    again = stats.write_benchmark_report(results, tmp_path / "again", reps=REPS)
+    assert again["benchmark"].read_bytes() == first["benchmark"].read_bytes()
+    for name in ("performance_profile", "learning_curves"):
+        assert first[name].read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+    header = "| algorithm | runs | random: success | random: norm. return | static: success | static: norm. return " \
+             "| all: success | all: norm. return |"
+    assert header in text
+    rows: dict[str, list[str]] = {}
+    for line in text.splitlines():  # the headline table's rows (the d_ev / d_ex table's come later)
+        if line.startswith(("| br-TD3-d |", "| MADDPG |", "| ISAC |")):
+            rows.setdefault(line.split("|")[1].strip(), [c.strip() for c in line.split("|")[2:-1]])
+    summaries = list(stats.load_summaries(results).values())
+    random_returns = stats.load_random_baselines(results)
+    assert random_returns == {"random": -120.0, "static": -120.0}
+    td3_all = stats.aggregate(summaries, "normalized_return", random_returns, reps=REPS, labels=["br_td3-d"])
+    maddpg_static = stats.aggregate(summaries, "success_rate", settings=["static"], reps=REPS, labels=["maddpg"])
+    assert rows["br-TD3-d"][0] == "6" and rows["br-TD3-d"][6] == stats.format_interval(td3_all["br_td3-d"])
+    assert rows["MADDPG"][3] == stats.format_interval(maddpg_static["maddpg"])
+    assert rows["ISAC"][3:] == ["—", "—", "—", "—"] and rows["ISAC"][1] != "—"  # no static runs: no 'all'
+
+    # One summary changes: the table follows it.
+    changed = dataclasses.replace(RunSummary.from_json(paths[0]), success_rate=0.0, team_return=-119.0)
+    changed.to_json(paths[0])
+    stats.write_benchmark_report(results, tmp_path / "out", reps=REPS)
+    assert first["benchmark"].read_text() != text
