@@ -1,7 +1,7 @@
 """The README's main job: train br-TD3 (dyadic) on cooperative collection and show what it learned.
 
 ``python -m sb3_br.demo`` (or ``make demo``) trains a team of two agents on an easy configuration of
-the paper's cooperative-collection world (:mod:`sb3_br.common.presets`: static goals, a larger goal
+the paper's cooperative-collection world (:mod:`sb3_br.presets`: static goals, a larger goal
 radius, a smaller arena, shorter episodes; the paper's protocol needs hours, see the README),
 evaluates it greedily against
 a random team on the same seeds, prints both, and writes to ``demo_output/``:
@@ -27,7 +27,7 @@ from envs.render import rollout_frames, save_gif
 from sb3_br.br_td3 import BRTD3
 from sb3_br.common.callbacks import TeamEvalCallback
 from sb3_br.common.evaluation import RandomTeam, TeamEvaluation, evaluate_team
-from sb3_br.common.presets import EASY_ENV_ID, EASY_LEARNER, EASY_N_ENVS, EASY_WORLD, easy_noise
+from sb3_br.presets import EASY_ENV_ID, EASY_LEARNER, EASY_N_ENVS, EASY_WORLD, easy_noise
 
 ENV_ID = EASY_ENV_ID
 

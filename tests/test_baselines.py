@@ -13,7 +13,7 @@ import envs
 import sb3_br
 from sb3_br import ISAC, ITD3, MADDPG, MASAC
 from sb3_br.algos import get_algo
-from sb3_br.common.centralized import CentralizedBatch
+from sb3_br.common.centralized.learner import CentralizedBatch
 from sb3_br.common.vec_env import TeamStep
 
 BASELINES = [MADDPG, MASAC, ITD3, ISAC]

@@ -11,8 +11,8 @@ from stable_baselines3.common.type_aliases import ReplayBufferSamples
 
 from sb3_br.br_sac import BRSACLearner
 from sb3_br.br_td3 import BRTD3Learner
-from sb3_br.common.br_policy import BestResponse, cost_estimate, insert_own_action
-from sb3_br.common.learner import AgentSpaceEnv
+from sb3_br.common.agent_view import AgentSpaceEnv
+from sb3_br.common.br.policies import BestResponse, cost_estimate, insert_own_action
 
 OBS_DIM = 6
 

@@ -10,7 +10,8 @@ from team_helpers import TINY
 import envs
 from sb3_br import BRTD3
 from sb3_br.algos import ALGOS
-from sb3_br.common.callbacks import TeamEvalCallback, TrialEvalCallback
+from sb3_br.common.callbacks import TeamEvalCallback
+from sb3_br.zoo.callbacks import TrialEvalCallback
 
 # Two agents and goals so large that random play succeeds often: d_ex and d_ev are not all zero.
 EASY = {"n_agents": 2, "max_cycles": 10, "goal_radius": 0.6, "static_goals": True, "goals": [[0.0, 0.0], [0.3, 0.3]]}

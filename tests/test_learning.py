@@ -1,6 +1,6 @@
 """Learning tests: each algorithm beats a random team measured in the same test, same seeds.
 
-The configuration is :mod:`sb3_br.common.presets` (two agents, static goals, ζ = 0.15 m); the
+The configuration is :mod:`sb3_br.presets` (two agents, static goals, ζ = 0.15 m); the
 budgets were chosen so each run takes about a minute on 2 cores. Seeds are fixed, so on CPU the
 numbers are the same at every run.
 """
@@ -12,7 +12,7 @@ import pytest
 import envs
 from sb3_br import BRSAC, BRTD3, ITD3, MADDPG
 from sb3_br.common.evaluation import RandomTeam, evaluate_team
-from sb3_br.common.presets import EASY_ENV_ID, EASY_LEARNER, EASY_N_ENVS, EASY_WORLD, easy_noise
+from sb3_br.presets import EASY_ENV_ID, EASY_LEARNER, EASY_N_ENVS, EASY_WORLD, easy_noise
 
 EVAL_EPISODES, EVAL_SEED = 50, 123
 

@@ -13,7 +13,7 @@ from team_helpers import TINY, assert_same_parameters, first_obs, make_env, para
 
 import envs
 from sb3_br import BRSAC, BRTD3
-from sb3_br.common.buffers import JointReplayBuffer
+from sb3_br.common.br.buffers import JointReplayBuffer
 from sb3_br.common.vec_env import MultiAgentVecEnv
 
 BR_TEAMS = [BRTD3, BRSAC]

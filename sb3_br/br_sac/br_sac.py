@@ -13,8 +13,8 @@ from stable_baselines3.common.utils import polyak_update
 from torch.nn import functional as F
 
 from sb3_br.br_sac.policies import BRSACPolicy
-from sb3_br.common.br_learner import BRLearnerMixin, BRTeam
-from sb3_br.common.br_policy import cost_estimate
+from sb3_br.common.br.learner import BRLearnerMixin, BRTeam
+from sb3_br.common.br.policies import cost_estimate
 
 
 class BRSACLearner(BRLearnerMixin, SAC):
@@ -23,7 +23,7 @@ class BRSACLearner(BRLearnerMixin, SAC):
 
     The entropy coefficient is learned from α0 = 0.2 (``ent_coef="auto_0.2"``, SPEC §2 step 7)
     with target entropy ``-d``. Extra parameters: see
-    :class:`~sb3_br.common.br_learner.BRLearnerMixin`; the others are SAC's.
+    :class:`~sb3_br.common.br.learner.BRLearnerMixin`; the others are SAC's.
     """
 
     policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"MlpPolicy": BRSACPolicy}

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from stable_baselines3.sac.policies import SACPolicy
 
-from sb3_br.common.br_policy import BRPolicyMixin
+from sb3_br.common.br.policies import BRPolicyMixin
 
 
 class BRSACPolicy(BRPolicyMixin, SACPolicy):

@@ -13,8 +13,8 @@ from stable_baselines3.common.utils import polyak_update
 from torch.nn import functional as F
 
 from sb3_br.br_td3.policies import BRTD3Policy
-from sb3_br.common.br_learner import BRLearnerMixin, BRTeam
-from sb3_br.common.br_policy import cost_estimate
+from sb3_br.common.br.learner import BRLearnerMixin, BRTeam
+from sb3_br.common.br.policies import cost_estimate
 
 
 class BRTD3Learner(BRLearnerMixin, TD3):
@@ -22,7 +22,7 @@ class BRTD3Learner(BRLearnerMixin, TD3):
     the best-response networks, and whose buffer ``D_i`` holds ``(s_i, a, r, done, timeout, s_i')``.
 
     Extra parameters (``action_dims``, ``agent_index``, ``br_mode``, ``cost_estimate``): see
-    :class:`~sb3_br.common.br_learner.BRLearnerMixin`; the others are TD3's.
+    :class:`~sb3_br.common.br.learner.BRLearnerMixin`; the others are TD3's.
     """
 
     policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"MlpPolicy": BRTD3Policy}

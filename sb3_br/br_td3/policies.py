@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from stable_baselines3.td3.policies import TD3Policy
 
-from sb3_br.common.br_policy import BRPolicyMixin
+from sb3_br.common.br.policies import BRPolicyMixin
 
 
 class BRTD3Policy(BRPolicyMixin, TD3Policy):

@@ -1,4 +1,4 @@
-"""Callbacks for teams: SB3's ``EvalCallback`` for a team, and the Optuna trial variant of rl-zoo.
+"""SB3's ``EvalCallback`` for a team.
 
 :class:`TeamEvalCallback` plays greedy episodes on a separate env every ``eval_freq`` calls or
 every ``eval_every_episodes`` exploration episodes (the paper's protocol: one greedy 100-step
@@ -11,13 +11,13 @@ from __future__ import annotations
 
 import io
 import os
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback, EventCallback
 
 from sb3_br.common.evaluation import TeamEvaluation, evaluate_team
-from sb3_br.common.save_load import atomic_write
+from sb3_br.common.utils import atomic_write
 from sb3_br.common.vec_env import MultiAgentVecEnv, as_team_env
 
 
@@ -205,34 +205,3 @@ class TeamEvalCallback(EventCallback):
             self.callback.update_locals(locals_)
         if self.callback_on_new_best is not None:
             self.callback_on_new_best.update_locals(locals_)
-
-
-class TrialLike(Protocol):
-    """What :class:`TrialEvalCallback` needs of an ``optuna.Trial`` (kept optional: optuna is an extra)."""
-
-    def report(self, value: float, step: int) -> None: ...
-
-    def should_prune(self) -> bool: ...
-
-
-class TrialEvalCallback(TeamEvalCallback):
-    """rl-zoo's ``TrialEvalCallback`` for teams: report every evaluation to Optuna, stop when pruned.
-
-    :param trial: the Optuna trial
-    Other arguments: see :class:`TeamEvalCallback`.
-    """
-
-    def __init__(self, eval_env: Any, trial: TrialLike, **kwargs: Any) -> None:
-        kwargs.setdefault("verbose", 0)
-        super().__init__(eval_env, **kwargs)
-        self.trial = trial
-        self.is_pruned = False
-
-    def evaluate(self) -> bool:
-        """Evaluate, report the mean reward at this evaluation's index, prune if Optuna says so."""
-        continue_training = super().evaluate()
-        self.trial.report(self.last_mean_reward, self.n_evaluations)
-        if self.trial.should_prune():
-            self.is_pruned = True
-            return False
-        return continue_training

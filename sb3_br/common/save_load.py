@@ -17,15 +17,14 @@ import json
 import os
 import pathlib
 import pickle
-import tempfile
 import zipfile
 from collections import deque
-from collections.abc import Callable
 from typing import IO, TYPE_CHECKING, Any
 
 import cloudpickle
 
-from sb3_br.common.learner import AgentSpaceEnv
+from sb3_br.common.agent_view import AgentSpaceEnv
+from sb3_br.common.utils import atomic_write
 from sb3_br.common.vec_env import MultiAgentVecEnv, as_team_env
 
 if TYPE_CHECKING:
@@ -39,23 +38,6 @@ _NOT_SAVED = ("env", "agents", "_logger", "_last_obs", "ep_info_buffer")
 def _zip_path(path: str | os.PathLike) -> pathlib.Path:
     path = pathlib.Path(path)
     return path if path.suffix == ".zip" else path.with_name(path.name + ".zip")
-
-
-def atomic_write(path: str | os.PathLike, write: Callable[[IO[bytes]], None]) -> pathlib.Path:
-    """Call ``write(file)`` on a temporary file, then move it over ``path`` in one step."""
-    path = pathlib.Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            write(f)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        pathlib.Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
 
 
 def check_env_matches(team: TeamAlgorithm, env: MultiAgentVecEnv) -> None:

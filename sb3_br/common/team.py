@@ -22,7 +22,7 @@ from stable_baselines3.common.type_aliases import MaybeCallback, TrainFrequencyU
 from stable_baselines3.common.utils import configure_logger
 
 from sb3_br.common import save_load
-from sb3_br.common.learner import AgentSpaceEnv, PrefixedLogger, store_own_transition
+from sb3_br.common.agent_view import AgentSpaceEnv, PrefixedLogger, store_own_transition
 from sb3_br.common.rng import AgentRNG
 from sb3_br.common.vec_env import MultiAgentVecEnv, TeamStep, as_team_env
 

@@ -1,7 +1,7 @@
 """ITD3 and ISAC (SPEC §3, beyond the paper): plain SB3 TD3 / SAC per agent, nothing shared.
 
 Each agent is an unmodified SB3 learner: its buffer holds ``(s_i, a_i, r_i, done, s_i')`` (the
-team stores it with :func:`~sb3_br.common.learner.store_own_transition`) and its ``train()`` is
+team stores it with :func:`~sb3_br.common.agent_view.store_own_transition`) and its ``train()`` is
 SB3's own. They show what the best-response model and the native critic of br-AC add.
 """
 
@@ -11,8 +11,8 @@ from typing import Any
 
 from stable_baselines3 import SAC, TD3
 
-from sb3_br.common.br_policy import DEFAULT_NET_ARCH
 from sb3_br.common.team import TeamAlgorithm
+from sb3_br.common.utils import DEFAULT_NET_ARCH
 
 
 class IndependentTeam(TeamAlgorithm):

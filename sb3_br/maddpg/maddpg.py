@@ -13,7 +13,7 @@ from stable_baselines3.common.utils import polyak_update
 from torch import nn
 from torch.nn import functional as F
 
-from sb3_br.common.centralized import CentralizedBatch, CentralizedLearnerMixin, CentralizedTeam
+from sb3_br.common.centralized.learner import CentralizedBatch, CentralizedLearnerMixin, CentralizedTeam
 from sb3_br.maddpg.policies import MADDPGPolicy
 
 # Default exploration: N(0, 0.1²) added to each normalized action dimension (Gaussian exploration, §5).
@@ -28,7 +28,7 @@ class MADDPGLearner(CentralizedLearnerMixin, TD3):
     (``target_policy_noise=0``). Set them to TD3's values (2, 2, 0.2) for a MATD3.
 
     Extra parameters (``obs_dims``, ``action_dims``, ``agent_index``): see
-    :class:`~sb3_br.common.centralized.CentralizedLearnerMixin`; the others are TD3's.
+    :class:`~sb3_br.common.centralized.learner.CentralizedLearnerMixin`; the others are TD3's.
     """
 
     policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"MlpPolicy": MADDPGPolicy}

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from stable_baselines3.td3.policies import TD3Policy
 
-from sb3_br.common.centralized import CentralizedCriticMixin
+from sb3_br.common.centralized.policies import CentralizedCriticMixin
 
 
 class MADDPGPolicy(CentralizedCriticMixin, TD3Policy):

@@ -11,7 +11,7 @@ from stable_baselines3.common.utils import polyak_update
 from torch import nn
 from torch.nn import functional as F
 
-from sb3_br.common.centralized import CentralizedBatch, CentralizedLearnerMixin, CentralizedTeam
+from sb3_br.common.centralized.learner import CentralizedBatch, CentralizedLearnerMixin, CentralizedTeam
 from sb3_br.masac.policies import MASACPolicy
 
 
@@ -23,7 +23,7 @@ class MASACLearner(CentralizedLearnerMixin, SAC):
     actors are sampled inside this agent's target, and their noise matrices are theirs.
 
     Extra parameters (``obs_dims``, ``action_dims``, ``agent_index``): see
-    :class:`~sb3_br.common.centralized.CentralizedLearnerMixin`; the others are SAC's.
+    :class:`~sb3_br.common.centralized.learner.CentralizedLearnerMixin`; the others are SAC's.
     """
 
     policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"MlpPolicy": MASACPolicy}

@@ -19,7 +19,7 @@ matplotlib.use("Agg")  # no screen here: render to files only
 import matplotlib.pyplot as plt
 import numpy as np
 
-from sb3_br.common.save_load import atomic_write
+from sb3_br.common.utils import atomic_write
 from sb3_br.zoo.utils import ZooError
 
 SAVGOL_WINDOW = 31

@@ -26,7 +26,7 @@ from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from typing import Any
 
-from sb3_br.common.callbacks import TrialEvalCallback
+from sb3_br.zoo.callbacks import TrialEvalCallback
 from sb3_br.zoo.config import RunConfig, make_envs, make_model
 from sb3_br.zoo.exp_manager import EVAL_SEED_OFFSET, TrainOptions, eval_schedule, with_hyperparams
 from sb3_br.zoo.hyperparams_opt import HYPERPARAMS_SAMPLER

@@ -9,7 +9,7 @@ from typing import Any
 
 import yaml
 
-from sb3_br.common.save_load import atomic_write
+from sb3_br.common.utils import atomic_write
 
 
 class ZooError(Exception):

@@ -15,8 +15,9 @@ from stable_baselines3.common.torch_layers import create_mlp
 from stable_baselines3.common.type_aliases import Schedule
 from torch import nn
 
+from sb3_br.common.utils import DEFAULT_NET_ARCH
+
 BR_MODES = ("dyadic", "nature")
-DEFAULT_NET_ARCH = [64, 64]  # Table A3: (64, 64) hidden layers for every network
 
 
 class BestResponse(nn.Module):

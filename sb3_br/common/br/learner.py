@@ -7,9 +7,9 @@ from typing import Any
 
 import numpy as np
 
-from sb3_br.common.br_policy import BR_MODES, COST_ESTIMATES
-from sb3_br.common.buffers import JointReplayBuffer
-from sb3_br.common.learner import add_transition
+from sb3_br.common.agent_view import add_transition
+from sb3_br.common.br.buffers import JointReplayBuffer
+from sb3_br.common.br.policies import BR_MODES, COST_ESTIMATES
 from sb3_br.common.team import TeamAlgorithm
 
 
