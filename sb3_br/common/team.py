@@ -7,6 +7,7 @@ agent's ``train()`` is its own SB3 method, fed from its own buffer, with its own
 from __future__ import annotations
 
 import copy
+import io
 import sys
 import time
 from collections import deque
@@ -28,6 +29,8 @@ from sb3_br.common.vec_env import MultiAgentVecEnv, TeamStep, as_team_env
 
 # Keyword arguments that belong to the team, never forwarded to a learner as such.
 _TEAM_KWARGS = ("seed", "verbose", "tensorboard_log", "device")
+# Team attributes that are rebuilt on load, not saved: the env, the learners (saved one by one), the logger.
+_NOT_SAVED = ("env", "agents", "_logger", "_last_obs", "ep_info_buffer")
 
 
 def _noise_for(noise: ActionNoise | None, n_envs: int) -> ActionNoise | None:
@@ -215,10 +218,22 @@ class TeamAlgorithm:
         """No observation normalization wrapper is used by teams (SB3 callback protocol)."""
         return None
 
+    def _check_env(self, env: MultiAgentVecEnv) -> None:
+        """Refuse an env whose agents or spaces differ from the team's, saying which."""
+        if list(env.agents) != list(self.agent_names):
+            raise ValueError(f"The env's agents {env.agents} differ from the model's agents {self.agent_names}.")
+        for name in self.agent_names:
+            for kind, mine, theirs in (
+                ("observation", self.observation_spaces[name], env.observation_spaces[name]),
+                ("action", self.env_action_spaces[name], env.env_action_spaces[name]),
+            ):
+                if mine != theirs:
+                    raise ValueError(f"Agent {name!r}: the env's {kind} space {theirs} differs from the model's {mine}.")
+
     def set_env(self, env: Any) -> None:
         """Attach a new env with the same agents and spaces (refuses one that differs)."""
         team_env = as_team_env(env)
-        save_load.check_env_matches(self, team_env)
+        self._check_env(team_env)
         if self.env is not None and team_env.num_envs != self.n_envs:
             raise ValueError(
                 f"The new env runs {team_env.num_envs} worlds but the learners were built for {self.n_envs}; "
@@ -480,20 +495,67 @@ class TeamAlgorithm:
     # ------------------------------------------------------------------ persistence
     def save(self, path: Any) -> None:
         """Write every agent (and the team's layout) to one zip file, atomically."""
-        save_load.save_team(self, path)
+        state = {k: v for k, v in self.__dict__.items() if k not in _NOT_SAVED}
+        agent_files = {}
+        for name in self.agent_names:
+            buf = io.BytesIO()
+            self.agents[name].save(buf)
+            agent_files[name] = buf.getvalue()
+        save_load.save_team_zip(path, type(self).__name__, state, agent_files)
 
     @classmethod
     def load(cls, path: Any, env: Any = None, device: str = "auto", **kwargs: Any) -> TeamAlgorithm:
-        """Load a team saved by :meth:`save`; ``env`` must have the same agents and spaces."""
-        return save_load.load_team(cls, path, env=env, device=device, **kwargs)
+        """Load a team saved by :meth:`save`; ``env`` must have the same agents and spaces.
+
+        :param env: the env to continue on (``None``: predict only, until :meth:`set_env`)
+        :param device: torch device of every learner
+        :param kwargs: passed to each learner's SB3 ``load``
+        """
+        saved = save_load.load_team_zip(path)
+        if saved.meta["class"] != cls.__name__:
+            raise ValueError(
+                f"{saved.path} holds a {saved.meta['class']} team; load it with {saved.meta['class']}.load, "
+                f"not {cls.__name__}."
+            )
+        team = cls.__new__(cls)
+        team.__dict__.update(saved.state)
+        team.__dict__.update(env=None, agents={}, _logger=None, _last_obs=None)
+        team.device = device
+        team.ep_info_buffer = deque(maxlen=team.stats_window_size)
+        if env is not None:
+            team_env = as_team_env(env)
+            team._check_env(team_env)
+            team._set_spaces_from(team_env)
+        for name in team.agent_names:
+            space_env = None
+            if team.env is not None:
+                space_env = AgentSpaceEnv(team.observation_spaces[name], team.action_spaces[name], team.n_envs, name)
+            team.agents[name] = team.learner_class.load(
+                io.BytesIO(saved.agent_files[name]), env=space_env, device=device, **kwargs
+            )
+        team.set_logger(team.logger)
+        team._eval_mode()
+        return team
 
     def save_replay_buffer(self, path: Any) -> None:
         """Write every agent's replay buffer to one file, atomically."""
-        save_load.save_replay_buffers(self, path)
+        save_load.save_buffers_zip(path, {name: self.agents[name].replay_buffer for name in self.agent_names})
 
     def load_replay_buffer(self, path: Any) -> None:
         """Load every agent's replay buffer written by :meth:`save_replay_buffer`."""
-        save_load.load_replay_buffers(self, path)
+        buffers = save_load.load_buffers_zip(path)
+        if list(buffers) != self.agent_names:
+            raise ValueError(
+                f"{path} holds buffers of agents {list(buffers)}, but the model's agents are {self.agent_names}."
+            )
+        for name, buffer in buffers.items():
+            learner = self.agents[name]
+            if buffer.n_envs != learner.n_envs:
+                raise ValueError(
+                    f"Agent {name!r}: the saved buffer holds {buffer.n_envs} worlds, the learner runs {learner.n_envs}."
+                )
+            buffer.device = learner.device
+            learner.replay_buffer = buffer
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}(agents={self.agent_names}, n_envs={self.env.num_envs if self.env else None})"
