@@ -12,7 +12,9 @@ from stable_baselines3.common.type_aliases import ReplayBufferSamples
 from sb3_br.br_sac import BRSACLearner
 from sb3_br.br_td3 import BRTD3Learner
 from sb3_br.common.agent_view import AgentSpaceEnv
-from sb3_br.common.br.policies import BestResponse, cost_estimate, insert_own_action
+from sb3_br.common.br.learner import cost_estimate
+from sb3_br.common.br.policies import BestResponse, insert_own_action
+from sb3_br.common.layout import AgentLayout
 
 OBS_DIM = 6
 
@@ -22,7 +24,7 @@ def make_learner(cls: type, n_agents: int = 3, agent_index: int = 1, br_mode: st
     act_space = spaces.Box(-1.0, 1.0, (2,), np.float32)
     env = AgentSpaceEnv(obs_space, act_space, 1, f"agent_{agent_index}")
     learner = cls(
-        "MlpPolicy", env, action_dims=[2] * n_agents, agent_index=agent_index, br_mode=br_mode,
+        "MlpPolicy", env, layout=AgentLayout((2,) * n_agents, agent_index), br_mode=br_mode,
         learning_starts=0, batch_size=8, seed=0, **kwargs,
     )
     learner.set_logger(configure(None, []))  # a team gives each learner its logger; here, a silent one
@@ -31,8 +33,8 @@ def make_learner(cls: type, n_agents: int = 3, agent_index: int = 1, br_mode: st
 
 def fill_buffer(learner, n: int = 64, seed: int = 0) -> None:
     rng = np.random.default_rng(seed)
-    joint_dim = sum(learner.action_dims)
-    n_agents = len(learner.action_dims)
+    joint_dim = learner.layout.joint_dim
+    n_agents = learner.layout.n_agents
     for _ in range(n):
         learner.replay_buffer.add(
             rng.normal(size=(1, OBS_DIM)).astype(np.float32),

@@ -13,8 +13,7 @@ from stable_baselines3.common.utils import polyak_update
 from torch.nn import functional as F
 
 from sb3_br.br_sac.policies import BRSACPolicy
-from sb3_br.common.br.learner import BRLearnerMixin, BRTeam
-from sb3_br.common.br.policies import cost_estimate
+from sb3_br.common.br.learner import BRLearnerMixin, BRTeam, cost_estimate
 
 
 class BRSACLearner(BRLearnerMixin, SAC):
@@ -48,7 +47,7 @@ class BRSACLearner(BRLearnerMixin, SAC):
     def compute_targets(self, data: ReplayBufferSamples, ent_coef: th.Tensor) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
         """SPEC §2 steps 2-5: targets ``(y_int, y_nat)`` of the task and native critics and the cost ``ĉ_i``, (batch, 1) each."""
         policy = self.policy
-        i = self.agent_index
+        i = self.layout.agent_index
         cost = cost_estimate(data.rewards, i, self.cost_estimate)  # 2. Eq. 14 (GetCost)
         reward = data.rewards[:, i : i + 1]
         next_obs, not_done = data.next_observations, 1 - data.dones

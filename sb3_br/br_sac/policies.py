@@ -11,9 +11,9 @@ class BRSACPolicy(BRPolicyMixin, SACPolicy):
     """br-SAC policy of agent i: squashed Gaussian actor ``π_i``, task critic ``Q_int`` over the joint
     action, native cost critic ``Q_nat`` over ``a_i``, best response ``π_br``, and their targets.
 
-    Extra keyword arguments (the algorithm fills the first two in): ``action_dims`` (every
-    agent's action size, agent order), ``agent_index`` (i), ``br_mode`` (``"dyadic"``, Eq. 18, or
-    ``"nature"``, Eq. 17), ``br_net_arch`` (default: the critics'). ``net_arch`` defaults to
+    Extra keyword arguments: ``layout`` (the agent's place in the team, which the algorithm fills
+    in), ``br_mode`` (``"dyadic"``, Eq. 18, or ``"nature"``, Eq. 17), ``br_net_arch`` (default:
+    the critics'). ``net_arch`` defaults to
     (64, 64) (Table A3); everything else is ``SACPolicy``'s.
     """
 

@@ -13,15 +13,14 @@ from stable_baselines3.common.utils import polyak_update
 from torch.nn import functional as F
 
 from sb3_br.br_td3.policies import BRTD3Policy
-from sb3_br.common.br.learner import BRLearnerMixin, BRTeam
-from sb3_br.common.br.policies import cost_estimate
+from sb3_br.common.br.learner import BRLearnerMixin, BRTeam, cost_estimate
 
 
 class BRTD3Learner(BRLearnerMixin, TD3):
     """One agent's br-TD3 learner: an SB3 ``TD3`` whose policy adds the native cost critic and
     the best-response networks, and whose buffer ``D_i`` holds ``(s_i, a, r, done, timeout, s_i')``.
 
-    Extra parameters (``action_dims``, ``agent_index``, ``br_mode``, ``cost_estimate``): see
+    Extra parameters (``layout``, ``br_mode``, ``cost_estimate``): see
     :class:`~sb3_br.common.br.learner.BRLearnerMixin`; the others are TD3's.
     """
 
@@ -32,7 +31,7 @@ class BRTD3Learner(BRLearnerMixin, TD3):
     def compute_targets(self, data: ReplayBufferSamples) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
         """SPEC §2 steps 2-5: targets ``(y_int, y_nat)`` of the task and native critics and the cost ``ĉ_i``, (batch, 1) each."""
         policy = self.policy
-        i = self.agent_index
+        i = self.layout.agent_index
         cost = cost_estimate(data.rewards, i, self.cost_estimate)  # 2. Eq. 14 (GetCost)
         reward = data.rewards[:, i : i + 1]
         next_obs, not_done = data.next_observations, 1 - data.dones

@@ -11,6 +11,8 @@ from stable_baselines3.common.logger import Logger
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
+from sb3_br.common.layout import AgentLayout
+
 
 class AgentSpaceEnv(VecEnv):
     """What an agent's SB3 learner holds as its env: its spaces and the number of worlds.
@@ -105,8 +107,7 @@ def add_transition(
 
 def store_own_transition(
     learner: OffPolicyAlgorithm,
-    agent_index: int,
-    action_slice: slice,
+    layout: AgentLayout,
     obs: np.ndarray,
     next_obs: np.ndarray,
     joint_action: np.ndarray,
@@ -116,5 +117,5 @@ def store_own_transition(
 ) -> None:
     """Store what an independent learner may see: own obs, own action, own reward (ITD3, ISAC)."""
     assert learner.replay_buffer is not None
-    add_transition(learner.replay_buffer, obs, next_obs, joint_action[:, action_slice], joint_reward[:, agent_index],
-                   terminated, truncated)
+    add_transition(learner.replay_buffer, obs, next_obs, joint_action[:, layout.own_slice],
+                   joint_reward[:, layout.agent_index], terminated, truncated)

@@ -24,6 +24,7 @@ from stable_baselines3.common.utils import configure_logger
 
 from sb3_br.common import save_load
 from sb3_br.common.agent_view import AgentSpaceEnv, PrefixedLogger, store_own_transition
+from sb3_br.common.layout import AgentLayout
 from sb3_br.common.rng import AgentRNG
 from sb3_br.common.vec_env import MultiAgentVecEnv, TeamStep, as_team_env
 
@@ -84,6 +85,8 @@ class TeamAlgorithm:
 
     learner_class: ClassVar[type[OffPolicyAlgorithm]]
     default_learner_kwargs: ClassVar[dict[str, Any]] = {}
+    # Whether the learner takes ``layout=AgentLayout`` (the families written here); SB3's own do not.
+    learner_takes_layout: ClassVar[bool] = False
 
     def __init__(
         self,
@@ -130,9 +133,9 @@ class TeamAlgorithm:
         self.observation_spaces = dict(env.observation_spaces)
         self.action_spaces = dict(env.action_spaces)
         self.env_action_spaces = dict(env.env_action_spaces)
-        self.action_dims = list(env.action_dims)
-        offsets = np.cumsum([0, *self.action_dims])
-        self.action_slices = [slice(int(offsets[i]), int(offsets[i + 1])) for i in range(len(self.action_dims))]
+        obs_dims = [int(np.prod(self.observation_spaces[name].shape)) for name in self.agent_names]
+        # Each agent's place in the team, made once here and handed to its learner, buffer and policy.
+        self.layouts = dict(zip(self.agent_names, AgentLayout.for_team(env.action_dims, obs_dims)))
 
     @property
     def n_agents(self) -> int:
@@ -146,8 +149,8 @@ class TeamAlgorithm:
         return self.env.num_envs
 
     def _learner_specific_kwargs(self, agent_index: int) -> dict[str, Any]:
-        """Keyword arguments a subclass adds for agent ``agent_index`` (e.g. the agent layout)."""
-        return {}
+        """Keyword arguments the team adds for agent ``agent_index``: its layout, to learners that take one."""
+        return {"layout": self.layouts[self.agent_names[agent_index]]} if self.learner_takes_layout else {}
 
     def _learner_kwargs_for(self, agent: str) -> dict[str, Any]:
         unknown = sorted(set(self.agent_kwargs) - set(self.agent_names))
@@ -398,14 +401,14 @@ class TeamAlgorithm:
 
     def _store_transitions(self, obs: dict[str, np.ndarray], step: TeamStep) -> None:
         """Put each agent's transition in its own buffer (what it may see, nothing more)."""
-        for i, name in enumerate(self.agent_names):
+        for name in self.agent_names:
             learner = self.agents[name]
             store = getattr(learner, "store_team_transition", None)
             if store is not None:
                 store(obs[name], step.next_observations[name], step.joint_action, step.joint_reward,
                       step.terminated, step.truncated)
             else:
-                store_own_transition(learner, i, self.action_slices[i], obs[name], step.next_observations[name],
+                store_own_transition(learner, self.layouts[name], obs[name], step.next_observations[name],
                                      step.joint_action, step.joint_reward, step.terminated, step.truncated)
 
     def _update_episodes(self, step: TeamStep, log_interval: int | None) -> int:

@@ -27,7 +27,7 @@ class MADDPGLearner(CentralizedLearnerMixin, TD3):
     actor and targets updated every step (``policy_delay=1``), no target policy smoothing
     (``target_policy_noise=0``). Set them to TD3's values (2, 2, 0.2) for a MATD3.
 
-    Extra parameters (``obs_dims``, ``action_dims``, ``agent_index``): see
+    Extra parameter ``layout``: see
     :class:`~sb3_br.common.centralized.learner.CentralizedLearnerMixin`; the others are TD3's.
     """
 
@@ -67,7 +67,7 @@ class MADDPGLearner(CentralizedLearnerMixin, TD3):
                 action = (action + noise).clamp(-1, 1)
             next_actions.append(action)
         next_q = th.cat(self.critic_target(batch.joint_next_observations, th.cat(next_actions, dim=1)), dim=1)
-        reward = batch.rewards[:, self.agent_index : self.agent_index + 1]
+        reward = batch.rewards[:, self.layout.agent_index : self.layout.agent_index + 1]
         return reward + (1 - batch.dones) * self.gamma * next_q.min(dim=1, keepdim=True)[0]
 
     def train_centralized(self, batch: CentralizedBatch, target: th.Tensor) -> dict[str, float]:
@@ -85,7 +85,7 @@ class MADDPGLearner(CentralizedLearnerMixin, TD3):
         if self._n_updates % self.policy_delay == 0:
             # Decentralized actor: own observation in, own slice of the joint action out; the
             # others' actions stay as stored (Lowe et al., Eq. 5).
-            own_action = self.actor(batch.observations[self.agent_index])
+            own_action = self.actor(batch.observations[self.layout.agent_index])
             joint = self.policy.with_own_action(batch.joint_actions, own_action)
             actor_loss = -self.critic.q1_forward(joint_obs, joint).mean()
             self.actor.optimizer.zero_grad()
@@ -114,7 +114,7 @@ class MADDPG(CentralizedTeam):
     learner_class = MADDPGLearner
 
     def _learner_specific_kwargs(self, agent_index: int) -> dict[str, Any]:
-        dim = self.action_dims[agent_index]
+        dim = self.layouts[self.agent_names[agent_index]].own_dim
         noise = NormalActionNoise(np.zeros(dim), DEFAULT_NOISE_STD * np.ones(dim))
         # The user's action_noise (even None) overrides this default: learner kwargs come later.
         return {**super()._learner_specific_kwargs(agent_index), "action_noise": noise}

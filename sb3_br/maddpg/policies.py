@@ -13,8 +13,8 @@ class MADDPGPolicy(CentralizedCriticMixin, TD3Policy):
     their targets.
 
     One critic by default (Lowe et al., 2017); ``n_critics=2`` gives clipped double-Q as in TD3.
-    Extra keyword arguments ``obs_dims``, ``action_dims``, ``agent_index`` (the algorithm fills
-    them in); ``net_arch`` defaults to (64, 64); everything else is ``TD3Policy``'s.
+    Extra keyword argument ``layout`` (the agent's place in the team, with every agent's
+    observation size; the algorithm fills it in); ``net_arch`` defaults to (64, 64); everything else is ``TD3Policy``'s.
     """
 
     default_n_critics = 1

@@ -22,7 +22,7 @@ class MASACLearner(CentralizedLearnerMixin, SAC):
     entropy ``-d_i``, as in br-SAC. gSDE is not offered (``use_sde=False``): the other agents'
     actors are sampled inside this agent's target, and their noise matrices are theirs.
 
-    Extra parameters (``obs_dims``, ``action_dims``, ``agent_index``): see
+    Extra parameter ``layout``: see
     :class:`~sb3_br.common.centralized.learner.CentralizedLearnerMixin`; the others are SAC's.
     """
 
@@ -57,19 +57,19 @@ class MASACLearner(CentralizedLearnerMixin, SAC):
         for j, (actor, next_obs) in enumerate(zip(batch.next_policies, batch.next_observations)):
             action, log_prob = actor.action_log_prob(next_obs)
             next_actions.append(action)
-            if j == self.agent_index:
+            if j == self.layout.agent_index:
                 own_log_prob = log_prob.reshape(-1, 1)
         assert own_log_prob is not None
         next_q = th.cat(self.critic_target(batch.joint_next_observations, th.cat(next_actions, dim=1)), dim=1)
         soft_q = next_q.min(dim=1, keepdim=True)[0] - self.current_ent_coef() * own_log_prob
-        reward = batch.rewards[:, self.agent_index : self.agent_index + 1]
+        reward = batch.rewards[:, self.layout.agent_index : self.layout.agent_index + 1]
         return reward + (1 - batch.dones) * self.gamma * soft_q
 
     def train_centralized(self, batch: CentralizedBatch, target: th.Tensor) -> dict[str, float]:
         """One MASAC step: entropy coefficient, twin critics on the stored joint action, then the actor
         through ``min_k Q_i,k(s, (a_-i from the buffer, ã_i))`` with ``ã_i`` reparameterized."""
         self._n_updates += 1
-        own_obs, joint_obs = batch.observations[self.agent_index], batch.joint_observations
+        own_obs, joint_obs = batch.observations[self.layout.agent_index], batch.joint_observations
         act_pi, log_prob = self.actor.action_log_prob(own_obs)
         log_prob = log_prob.reshape(-1, 1)
         ent_coef = self.current_ent_coef()

@@ -12,8 +12,8 @@ class MASACPolicy(CentralizedCriticMixin, SACPolicy):
     twin critics ``Q_i,k(s_0 … s_{N-1}, a_0 … a_{N-1})`` on every observation and the joint
     action, and their targets.
 
-    Extra keyword arguments ``obs_dims``, ``action_dims``, ``agent_index`` (the algorithm fills
-    them in); ``net_arch`` defaults to (64, 64); everything else is ``SACPolicy``'s.
+    Extra keyword argument ``layout`` (the agent's place in the team, with every agent's
+    observation size; the algorithm fills it in); ``net_arch`` defaults to (64, 64); everything else is ``SACPolicy``'s.
     """
 
     default_n_critics = 2

@@ -17,6 +17,8 @@ from typing import Any
 import numpy as np
 
 from envs.vec_env import VecParticleEnv
+from sb3_br.common.br.learner import COST_ESTIMATES
+from sb3_br.common.br.policies import BR_MODES
 from sb3_br.common.team import TeamAlgorithm
 from sb3_br.zoo.utils import ZooError
 
@@ -123,8 +125,8 @@ _ALGO_TYPES: dict[str, Check] = {
     "agent_kwargs": _mapping,
     "ent_coef": _ent_coef,
     "target_entropy": _target_entropy,
-    "br_mode": _choice("dyadic", "nature"),
-    "cost_estimate": _choice("max", "paper_min"),
+    "br_mode": _choice(*BR_MODES),
+    "cost_estimate": _choice(*COST_ESTIMATES),
     "policy_delay": _pos_int,
     "target_policy_noise": _real,
     "target_noise_clip": _real,
@@ -143,7 +145,7 @@ RESERVED = {
 # Arguments the team fills in for each learner (its place in the team) and the ones SB3's
 # subclasses pass to their base class (capabilities, classes): never a hyperparameter in a file.
 _NOT_HYPERPARAMS = {
-    "self", "policy", "env", "_init_setup_model", "action_dims", "agent_index", "obs_dims", "monitor_wrapper",
+    "self", "policy", "env", "_init_setup_model", "layout", "monitor_wrapper",
     "sde_support", "supported_action_spaces", "support_multi_env", "replay_buffer_class",
 }  # fmt: skip
 

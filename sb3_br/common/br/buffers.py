@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -12,19 +11,21 @@ from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.type_aliases import ReplayBufferSamples
 from stable_baselines3.common.vec_env import VecNormalize
 
+from sb3_br.common.layout import AgentLayout
+
 
 class JointReplayBuffer(ReplayBuffer):
     """Agent i's buffer ``D_i`` of ``(s_i, a, r, done, timeout, s_i')`` (SPEC §1).
 
-    ``actions`` hold the joint action (normalized, agent order, width ``sum(action_dims)``) and
+    ``actions`` hold the joint action (normalized, agent order, width ``layout.joint_dim``) and
     ``rewards`` the joint reward (width N). Samples come back as SB3's ``ReplayBufferSamples``
     with ``actions`` of shape (batch, sum_j d_j) and ``rewards`` of shape (batch, N).
 
     :param buffer_size: max number of transitions (split over ``n_envs`` as SB3 does)
     :param observation_space: the agent's own observation space
-    :param action_space: the agent's own (normalized) action space; kept for reference
-    :param action_dims: action dimension of every agent, in agent order
-    :param agent_index: this agent's position in the agent order
+    :param action_space: the agent's own (normalized) action space; the stored actions are the
+        joint ones (``layout``)
+    :param layout: the agent's place in the team (every agent's action size, its index)
     """
 
     def __init__(
@@ -37,22 +38,16 @@ class JointReplayBuffer(ReplayBuffer):
         optimize_memory_usage: bool = False,
         handle_timeout_termination: bool = True,
         *,
-        action_dims: Sequence[int],
-        agent_index: int,
+        layout: AgentLayout,
     ) -> None:
         if optimize_memory_usage:
             raise ValueError("JointReplayBuffer does not support optimize_memory_usage=True.")
-        self.action_dims = [int(d) for d in action_dims]
-        self.agent_index = int(agent_index)
-        self.n_agents = len(self.action_dims)
-        if not 0 <= self.agent_index < self.n_agents:
-            raise ValueError(f"agent_index {agent_index} out of range for {self.n_agents} agents.")
-        self.own_action_space = action_space
-        joint_space = spaces.Box(-1.0, 1.0, shape=(sum(self.action_dims),), dtype=np.float32)
+        self.layout = layout
+        joint_space = spaces.Box(-1.0, 1.0, shape=(layout.joint_dim,), dtype=np.float32)
         super().__init__(
             buffer_size, observation_space, joint_space, device, n_envs, False, handle_timeout_termination
         )
-        self.rewards = np.zeros((self.buffer_size, self.n_envs, self.n_agents), dtype=np.float32)
+        self.rewards = np.zeros((self.buffer_size, self.n_envs, layout.n_agents), dtype=np.float32)
 
     def add(
         self,
@@ -64,7 +59,7 @@ class JointReplayBuffer(ReplayBuffer):
         infos: list[dict[str, Any]],
     ) -> None:
         """Store one batch: ``action`` (n_envs, sum d) joint, ``reward`` (n_envs, N) joint."""
-        reward = np.asarray(reward, dtype=np.float32).reshape(self.n_envs, self.n_agents)
+        reward = np.asarray(reward, dtype=np.float32).reshape(self.n_envs, self.layout.n_agents)
         super().add(obs, next_obs, action, reward, done, infos)
 
     def _get_samples(self, batch_inds: np.ndarray, env: VecNormalize | None = None) -> ReplayBufferSamples:

@@ -1,61 +1,85 @@
-"""What br-TD3 and br-SAC learners and teams share: the agent layout, the joint buffer, saving."""
+"""What br-TD3 and br-SAC learners and teams share: the cost estimate, the joint buffer, saving."""
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
-from typing import Any
+from collections.abc import Mapping
+from typing import Any, ClassVar
 
 import numpy as np
+import torch as th
 
 from sb3_br.common.agent_view import add_transition
 from sb3_br.common.br.buffers import JointReplayBuffer
-from sb3_br.common.br.policies import BR_MODES, COST_ESTIMATES
+from sb3_br.common.layout import AgentLayout
 from sb3_br.common.team import TeamAlgorithm
+
+COST_ESTIMATES = ("max", "paper_min")
+
+
+def cost_estimate(rewards: th.Tensor, agent_index: int, mode: str = "max") -> th.Tensor:
+    """``GetCost`` of Eq. 14: agent i's cost from the joint reward, shape (batch, 1).
+
+    ``mode="max"`` (default): ``max(mean_j r_j - r_i, 0)``, non-negative as the text requires.
+    ``mode="paper_min"``: ``min(mean_j r_j - r_i, 0)``, Eq. 14 as printed.
+    """
+    gap = rewards.mean(dim=1, keepdim=True) - rewards[:, agent_index : agent_index + 1]
+    if mode == "max":
+        return gap.clamp(min=0.0)
+    if mode == "paper_min":
+        return gap.clamp(max=0.0)
+    raise ValueError(f"cost_estimate must be one of {COST_ESTIMATES}, got {mode!r}.")
 
 
 class BRLearnerMixin:
-    """Mixed into SB3's ``TD3``/``SAC``: agent i's layout in the team, its buffer ``D_i`` of
-    ``(s_i, a, r, done, timeout, s_i')``, aliases and save lists of the extra networks.
+    """Mixed into SB3's ``TD3``/``SAC``: agent i's buffer ``D_i`` of ``(s_i, a, r, done, timeout,
+    s_i')``, aliases and save lists of the extra networks.
 
-    :param action_dims: action size of every agent, agent order
-    :param agent_index: this agent's index i
+    :param layout: the agent's place in the team (every agent's action size, its index); the
+        team makes it, handed on to the buffer and the policy
     :param br_mode: ``"dyadic"`` (N-1 networks, Eq. 18) or ``"nature"`` (one network, Eq. 17)
     :param cost_estimate: ``"max"`` (``max(mean r - r_i, 0)``, default) or ``"paper_min"`` (Eq. 14 as printed)
     """
+
+    layout: AgentLayout
 
     def __init__(
         self,
         policy: Any,
         env: Any,
         *args: Any,
-        action_dims: Sequence[int] = (),
-        agent_index: int = 0,
+        layout: AgentLayout | None = None,
         br_mode: str = "dyadic",
         cost_estimate: str = "max",
         _init_setup_model: bool = True,
         **kwargs: Any,
     ) -> None:
-        if br_mode not in BR_MODES:
-            raise ValueError(f"br_mode must be one of {BR_MODES}, got {br_mode!r}.")
         if cost_estimate not in COST_ESTIMATES:
             raise ValueError(f"cost_estimate must be one of {COST_ESTIMATES}, got {cost_estimate!r}.")
         if kwargs.get("n_steps", 1) != 1:
             raise ValueError("br-AC uses one-step targets (Eqs. 15-16); n_steps must be 1.")
         super().__init__(policy, env, *args, _init_setup_model=False, **kwargs)  # type: ignore[call-arg]
-        self.action_dims = [int(d) for d in action_dims]
-        self.agent_index = int(agent_index)
+        # SB3's load builds the learner without its arguments, then restores the saved attributes.
+        self.layout = layout  # type: ignore[assignment]
         self.br_mode = br_mode
         self.cost_estimate = cost_estimate
         if _init_setup_model:
             self._setup_model()
 
     def _setup_model(self) -> None:
-        if len(self.action_dims) < 2:
-            raise ValueError(f"br-AC needs a team of at least 2 agents, got action_dims={self.action_dims}.")
-        layout = {"action_dims": self.action_dims, "agent_index": self.agent_index}
+        layout = self.layout
+        if layout is None:
+            raise ValueError(f"{type(self).__name__} needs layout=AgentLayout(...): every agent's action size and its index.")
+        if layout.n_agents < 2:
+            raise ValueError(f"br-AC needs a team of at least 2 agents, got action_dims={layout.action_dims}.")
+        own_dim = int(np.prod(self.action_space.shape))  # type: ignore[attr-defined]
+        if own_dim != layout.own_dim:
+            raise ValueError(
+                f"The layout gives agent {layout.agent_index} an action of size {layout.own_dim}, "
+                f"but its action space {self.action_space} has {own_dim}."  # type: ignore[attr-defined]
+            )
         self.replay_buffer_class = JointReplayBuffer
-        self.replay_buffer_kwargs = {**self.replay_buffer_kwargs, **layout}
-        self.policy_kwargs = {**self.policy_kwargs, **layout, "br_mode": self.br_mode}
+        self.replay_buffer_kwargs = {**self.replay_buffer_kwargs, "layout": layout}
+        self.policy_kwargs = {**self.policy_kwargs, "layout": layout, "br_mode": self.br_mode}
         super()._setup_model()  # type: ignore[misc]
 
     def _create_aliases(self) -> None:
@@ -95,26 +119,18 @@ class BRLearnerMixin:
 class BRTeam(TeamAlgorithm):
     """A team of br-AC learners (base of :class:`BRTD3` and :class:`BRSAC`).
 
-    :param br_mode: ``"dyadic"`` or ``"nature"``, for every agent
-    :param cost_estimate: ``"max"`` (default) or ``"paper_min"``
-    Other arguments: see :class:`~sb3_br.common.team.TeamAlgorithm`.
+    ``br_mode`` (``"dyadic"`` or ``"nature"``) and ``cost_estimate`` (``"max"`` or
+    ``"paper_min"``) are learner arguments (:class:`BRLearnerMixin`), given to the team for every
+    agent or per agent in ``agent_kwargs``. Other arguments: see
+    :class:`~sb3_br.common.team.TeamAlgorithm`.
     """
 
-    def __init__(
-        self, policy: str | type, env: Any, br_mode: str = "dyadic", cost_estimate: str = "max", **kwargs: Any
-    ) -> None:
-        if br_mode not in BR_MODES:
-            raise ValueError(f"br_mode must be one of {BR_MODES}, got {br_mode!r}.")
-        if cost_estimate not in COST_ESTIMATES:
-            raise ValueError(f"cost_estimate must be one of {COST_ESTIMATES}, got {cost_estimate!r}.")
-        self.br_mode = br_mode
-        self.cost_estimate = cost_estimate
-        super().__init__(policy, env, **kwargs)
+    learner_takes_layout: ClassVar[bool] = True
 
-    def _learner_specific_kwargs(self, agent_index: int) -> dict[str, Any]:
-        return {
-            "action_dims": self.action_dims,
-            "agent_index": agent_index,
-            "br_mode": self.br_mode,
-            "cost_estimate": self.cost_estimate,
-        }
+    @property
+    def br_mode(self) -> str:
+        """The best-response form of the team's learners (``"dyadic"`` or ``"nature"``)."""
+        modes = {name: learner.br_mode for name, learner in self.agents.items()}  # type: ignore[attr-defined]
+        if len(set(modes.values())) != 1:
+            raise ValueError(f"The agents use different br_mode values: {modes}.")
+        return next(iter(modes.values()))

@@ -15,6 +15,7 @@ from stable_baselines3.common.torch_layers import create_mlp
 from stable_baselines3.common.type_aliases import Schedule
 from torch import nn
 
+from sb3_br.common.layout import AgentLayout
 from sb3_br.common.utils import DEFAULT_NET_ARCH
 
 BR_MODES = ("dyadic", "nature")
@@ -89,14 +90,17 @@ class BRPolicyMixin:
         lr_schedule: Schedule,
         net_arch: list[int] | dict[str, list[int]] | None = None,
         *args: Any,
-        action_dims: Sequence[int] | None = None,
-        agent_index: int = 0,
+        layout: AgentLayout | None = None,
         br_mode: str = "dyadic",
         br_net_arch: Sequence[int] | None = None,
         **kwargs: Any,
     ) -> None:
         # The layout is set before the host's __init__, which builds the networks and needs it.
-        self._init_br_layout(action_dims, agent_index, br_mode, br_net_arch)
+        if layout is None:
+            raise ValueError("A br-AC policy needs layout=AgentLayout(...): every agent's action size and its index.")
+        self.layout = layout
+        self.br_mode = br_mode
+        self.br_net_arch = list(br_net_arch) if br_net_arch is not None else None
         net_arch = list(DEFAULT_NET_ARCH) if net_arch is None else net_arch
         super().__init__(observation_space, action_space, lr_schedule, net_arch, *args, **kwargs)  # type: ignore[call-arg]
 
@@ -113,25 +117,10 @@ class BRPolicyMixin:
         self.native_critic.set_training_mode(mode)
         self.br.train(mode)
 
-    def _init_br_layout(
-        self, action_dims: Sequence[int] | None, agent_index: int, br_mode: str, br_net_arch: Sequence[int] | None
-    ) -> None:
-        if action_dims is None:
-            raise ValueError("A br-AC policy needs action_dims (every agent's action size, agent order).")
-        self.action_dims = [int(d) for d in action_dims]
-        if not 0 <= agent_index < len(self.action_dims):
-            raise ValueError(f"agent_index {agent_index} out of range for {len(self.action_dims)} agents.")
-        if br_mode not in BR_MODES:
-            raise ValueError(f"br_mode must be one of {BR_MODES}, got {br_mode!r}.")
-        self.agent_index = int(agent_index)
-        self.br_mode = br_mode
-        self.br_net_arch = list(br_net_arch) if br_net_arch is not None else None
-        self.own_offset = int(sum(self.action_dims[: self.agent_index]))
-
     @property
     def joint_action_space(self) -> spaces.Box:
         """Box(-1, 1) over the joint action (what the task critic reads)."""
-        return spaces.Box(-1.0, 1.0, shape=(sum(self.action_dims),), dtype=np.float32)
+        return spaces.Box(-1.0, 1.0, shape=(self.layout.joint_dim,), dtype=np.float32)
 
     def make_critic(self, features_extractor: Any = None) -> ContinuousCritic:
         """Task critic ``Q_int(s_i, a)`` over the joint action (Eq. 16), twin."""
@@ -149,12 +138,11 @@ class BRPolicyMixin:
 
     def make_best_response(self) -> BestResponse:
         """The best-response model of the other agents (Eq. 17 or 18)."""
-        others = [d for j, d in enumerate(self.action_dims) if j != self.agent_index]
         arch = self.br_net_arch if self.br_net_arch is not None else self.critic_kwargs["net_arch"]
         return BestResponse(
             int(np.prod(self.observation_space.shape)),
-            self.action_dims[self.agent_index],
-            others,
+            self.layout.own_dim,
+            self.layout.other_action_dims,
             self.br_mode,
             arch,
             self.critic_kwargs["activation_fn"],
@@ -177,33 +165,11 @@ class BRPolicyMixin:
 
     def joint_action(self, own: th.Tensor, others: th.Tensor) -> th.Tensor:
         """Joint action from this agent's action and the (predicted) others', agent order."""
-        return insert_own_action(own, others, self.own_offset)
+        return insert_own_action(own, others, self.layout.own_offset)
 
     def own_action(self, joint: th.Tensor) -> th.Tensor:
         """This agent's slice ``a_i`` of a joint action."""
-        return joint[:, self.own_offset : self.own_offset + self.action_dims[self.agent_index]]
+        return joint[:, self.layout.own_slice]
 
     def _br_constructor_parameters(self) -> dict[str, Any]:
-        return {
-            "action_dims": self.action_dims,
-            "agent_index": self.agent_index,
-            "br_mode": self.br_mode,
-            "br_net_arch": self.br_net_arch,
-        }
-
-
-def cost_estimate(rewards: th.Tensor, agent_index: int, mode: str = "max") -> th.Tensor:
-    """``GetCost`` of Eq. 14: agent i's cost from the joint reward, shape (batch, 1).
-
-    ``mode="max"`` (default): ``max(mean_j r_j - r_i, 0)``, non-negative as the text requires.
-    ``mode="paper_min"``: ``min(mean_j r_j - r_i, 0)``, Eq. 14 as printed.
-    """
-    gap = rewards.mean(dim=1, keepdim=True) - rewards[:, agent_index : agent_index + 1]
-    if mode == "max":
-        return gap.clamp(min=0.0)
-    if mode == "paper_min":
-        return gap.clamp(max=0.0)
-    raise ValueError(f"cost_estimate must be 'max' or 'paper_min', got {mode!r}.")
-
-
-COST_ESTIMATES = ("max", "paper_min")
+        return {"layout": self.layout, "br_mode": self.br_mode, "br_net_arch": self.br_net_arch}

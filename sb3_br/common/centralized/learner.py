@@ -11,16 +11,15 @@ decentralized: each actor sees only its own observation.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 import torch as th
 from stable_baselines3.common.buffers import ReplayBuffer
 from torch import nn
 
-from sb3_br.common.centralized.policies import _check_layout
+from sb3_br.common.layout import AgentLayout
 from sb3_br.common.team import TeamAlgorithm
 
 # Mixed into the team seed so the team's index stream never equals agent 0's stream (seed + 0).
@@ -68,22 +67,20 @@ class CentralizedLearnerMixin:
     two phases per gradient step, :meth:`compute_targets` for every agent and then
     :meth:`train_centralized` for every agent, so no agent's target sees another's fresh update.
 
-    :param obs_dims: flat observation size of every agent, agent order
-    :param action_dims: action size of every agent, agent order
-    :param agent_index: this agent's index i
+    :param layout: the agent's place in the team, with every agent's flat observation size
+        (``obs_dims``); the team makes it, handed on to the policy
     """
 
     policy: Any
     replay_buffer: ReplayBuffer | None
+    layout: AgentLayout
 
     def __init__(
         self,
         policy: Any,
         env: Any,
         *args: Any,
-        obs_dims: Sequence[int] = (),
-        action_dims: Sequence[int] = (),
-        agent_index: int = 0,
+        layout: AgentLayout | None = None,
         _init_setup_model: bool = True,
         **kwargs: Any,
     ) -> None:
@@ -94,16 +91,13 @@ class CentralizedLearnerMixin:
         if kwargs.get("replay_buffer_class") not in (None, ReplayBuffer):
             raise ValueError("Centralized learners need SB3's plain ReplayBuffer (the team reads its rows).")
         super().__init__(policy, env, *args, _init_setup_model=False, **kwargs)  # type: ignore[call-arg]
-        self.obs_dims = [int(d) for d in obs_dims]
-        self.action_dims = [int(d) for d in action_dims]
-        self.agent_index = int(agent_index)
+        # SB3's load builds the learner without its arguments, then restores the saved attributes.
+        self.layout = layout  # type: ignore[assignment]
         if _init_setup_model:
             self._setup_model()
 
     def _setup_model(self) -> None:
-        _check_layout(self.obs_dims, self.action_dims, self.agent_index)
-        layout = {"obs_dims": self.obs_dims, "action_dims": self.action_dims, "agent_index": self.agent_index}
-        self.policy_kwargs = {**self.policy_kwargs, **layout}  # type: ignore[has-type]
+        self.policy_kwargs = {**self.policy_kwargs, "layout": self.layout}  # type: ignore[has-type]
         super()._setup_model()  # type: ignore[misc]
 
     def train(self, gradient_steps: int, batch_size: int = 100) -> None:
@@ -152,6 +146,8 @@ class CentralizedTeam(TeamAlgorithm):
     random stream, as in every other team.
     """
 
+    learner_takes_layout: ClassVar[bool] = True
+
     def _setup_model(self) -> None:
         super()._setup_model()
         for field in ("buffer_size", "batch_size"):
@@ -160,10 +156,6 @@ class CentralizedTeam(TeamAlgorithm):
                 raise ValueError(f"Every agent of a {type(self).__name__} team needs the same {field}, got {values}.")
         seed = None if self.seed is None else [int(self.seed), _INDEX_STREAM_TAG]
         self._index_rng = np.random.default_rng(seed)
-
-    def _learner_specific_kwargs(self, agent_index: int) -> dict[str, Any]:
-        obs_dims = [int(np.prod(self.observation_spaces[name].shape)) for name in self.agent_names]
-        return {"obs_dims": obs_dims, "action_dims": self.action_dims, "agent_index": agent_index}
 
     def _sample_indices(self, batch_size: int) -> tuple[np.ndarray, np.ndarray]:
         """One set of (slot, world) indices for every buffer, as SB3's ``ReplayBuffer.sample`` draws them."""

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -12,26 +11,17 @@ from stable_baselines3.common.policies import ContinuousCritic
 from stable_baselines3.common.torch_layers import FlattenExtractor
 from stable_baselines3.common.type_aliases import Schedule
 
+from sb3_br.common.layout import AgentLayout
 from sb3_br.common.utils import DEFAULT_NET_ARCH
-
-
-def _check_layout(obs_dims: Sequence[int] | None, action_dims: Sequence[int] | None, agent_index: int) -> None:
-    if not obs_dims or not action_dims or len(obs_dims) != len(action_dims):
-        raise ValueError(
-            f"A centralized learner needs obs_dims and action_dims of every agent (same length), "
-            f"got obs_dims={obs_dims}, action_dims={action_dims}."
-        )
-    if not 0 <= agent_index < len(action_dims):
-        raise ValueError(f"agent_index {agent_index} out of range for {len(action_dims)} agents.")
 
 
 class CentralizedCriticMixin:
     """Mixed into SB3's ``TD3Policy`` / ``SACPolicy``: the actor keeps the agent's own observation
     space, the critic (and its target) read ``[s_0, …, s_{N-1}, a_0, …, a_{N-1}]``.
 
-    Extra keyword arguments (the learner fills them in): ``obs_dims`` (every agent's flat
-    observation size, agent order), ``action_dims`` (every agent's action size), ``agent_index``
-    (i). ``net_arch`` defaults to (64, 64) (Table A3), ``n_critics`` to :attr:`default_n_critics`.
+    Extra keyword argument (the learner fills it in): ``layout``, the agent's place in the team
+    with every agent's flat observation size (``obs_dims``). ``net_arch`` defaults to (64, 64)
+    (Table A3), ``n_critics`` to :attr:`default_n_critics`.
     """
 
     default_n_critics: int = 2
@@ -45,19 +35,17 @@ class CentralizedCriticMixin:
         lr_schedule: Schedule,
         net_arch: list[int] | dict[str, list[int]] | None = None,
         *args: Any,
-        obs_dims: Sequence[int] | None = None,
-        action_dims: Sequence[int] | None = None,
-        agent_index: int = 0,
+        layout: AgentLayout | None = None,
         **kwargs: Any,
     ) -> None:
-        _check_layout(obs_dims, action_dims, agent_index)
-        assert obs_dims is not None and action_dims is not None
+        if layout is None or layout.obs_dims is None:
+            raise ValueError(
+                "A centralized critic needs layout=AgentLayout(...) with obs_dims: every agent's action and "
+                f"flat observation size, got {layout}."
+            )
         if kwargs.get("share_features_extractor"):
             raise ValueError("The critic reads every agent's observation, the actor only its own: they cannot share features.")
-        self.obs_dims = [int(d) for d in obs_dims]
-        self.action_dims = [int(d) for d in action_dims]
-        self.agent_index = int(agent_index)
-        self.own_offset = int(sum(self.action_dims[: self.agent_index]))
+        self.layout = layout
         kwargs.setdefault("n_critics", self.default_n_critics)
         net_arch = list(DEFAULT_NET_ARCH) if net_arch is None else net_arch
         super().__init__(observation_space, action_space, lr_schedule, net_arch, *args, **kwargs)  # type: ignore[call-arg]
@@ -65,12 +53,12 @@ class CentralizedCriticMixin:
     @property
     def joint_observation_space(self) -> spaces.Box:
         """Box over every agent's flat observation, concatenated (what the critic reads as "obs")."""
-        return spaces.Box(-np.inf, np.inf, shape=(sum(self.obs_dims),), dtype=np.float32)
+        return spaces.Box(-np.inf, np.inf, shape=(self.layout.joint_obs_dim,), dtype=np.float32)
 
     @property
     def joint_action_space(self) -> spaces.Box:
         """Box(-1, 1) over the joint action."""
-        return spaces.Box(-1.0, 1.0, shape=(sum(self.action_dims),), dtype=np.float32)
+        return spaces.Box(-1.0, 1.0, shape=(self.layout.joint_dim,), dtype=np.float32)
 
     def make_critic(self, features_extractor: Any = None) -> ContinuousCritic:
         """Centralized critic ``Q_i(s_0 … s_{N-1}, a)``: its own flatten extractor on the joint observation."""
@@ -86,10 +74,10 @@ class CentralizedCriticMixin:
 
     def with_own_action(self, joint_action: th.Tensor, own_action: th.Tensor) -> th.Tensor:
         """``joint_action`` with agent i's slice replaced by ``own_action`` (the others' stay)."""
-        end = self.own_offset + self.action_dims[self.agent_index]
-        return th.cat([joint_action[:, : self.own_offset], own_action, joint_action[:, end:]], dim=1)
+        own = self.layout.own_slice
+        return th.cat([joint_action[:, : own.start], own_action, joint_action[:, own.stop :]], dim=1)
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()  # type: ignore[misc]
-        data.update(obs_dims=self.obs_dims, action_dims=self.action_dims, agent_index=self.agent_index)
+        data.update(layout=self.layout)
         return data
