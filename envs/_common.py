@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 
-from envs.core import ParticleWorld, WorldConfig
+from envs.core import WORLD_KEYS, ParticleWorld, WorldConfig
 from envs.raster import draw_frame
 
 # Actions a hair outside [-1, 1] are float32 rounding (e.g. of a rescaled tanh output), not a bug
@@ -51,8 +51,11 @@ class ParticleEnvBase:
     force_scaling = _config_property("force_scaling")
     observe_visited = _config_property("observe_visited")
 
-    def _init_world(self, task: str, num_worlds: int, kwargs: dict[str, Any]) -> None:
-        self.world = ParticleWorld(WorldConfig(**kwargs), task, num_worlds)
+    def _init_world(self, task: str, num_worlds: int, world_kwargs: dict[str, Any]) -> None:
+        unknown = sorted(set(world_kwargs) - set(WORLD_KEYS))
+        if unknown:
+            raise TypeError(f"{type(self).__name__} got unknown world setting(s) {unknown}; known: {list(WORLD_KEYS)}")
+        self.world = ParticleWorld(WorldConfig(**world_kwargs), task, num_worlds)
         self.possible_agents: list[str] = agent_names(self.world.config.n_agents)
         self._agent_index = {a: i for i, a in enumerate(self.possible_agents)}
         # One space object per agent, returned as is on every call (PettingZoo seeds them per agent).

@@ -41,13 +41,9 @@ from __future__ import annotations
 
 from typing import Any, ClassVar
 
-from pettingzoo import AECEnv
-from pettingzoo.utils import wrappers
-from pettingzoo.utils.conversions import parallel_to_aec_wrapper
-
 from envs._common import RENDER_FPS
+from envs.factories import make_env, make_raw_env, make_vec_env, parallel_wrapper_fn
 from envs.particle_env import ParticleParallelEnv
-from envs.vec_env import VecParticleEnv
 
 ENV_ID = "CooperativeNavigation-v0"
 NAME = "cooperative_navigation_v0"
@@ -65,21 +61,8 @@ class CooperativeNavigationEnv(ParticleParallelEnv):
     }
 
 
-def parallel_env(**kwargs: Any) -> CooperativeNavigationEnv:
-    """The parallel env; keyword arguments as in the module docstring."""
-    return CooperativeNavigationEnv(**kwargs)
-
-
-def raw_env(**kwargs: Any) -> AECEnv:
-    """The AEC env without wrappers (PettingZoo's ``parallel_to_aec`` of :func:`parallel_env`)."""
-    return parallel_to_aec_wrapper(parallel_env(**kwargs))
-
-
-def env(**kwargs: Any) -> AECEnv:
-    """The AEC env with PettingZoo's order enforcing (out-of-bounds actions already raise)."""
-    return wrappers.OrderEnforcingWrapper(raw_env(**kwargs))
-
-
-def vec_env(n_envs: int, **kwargs: Any) -> VecParticleEnv:
-    """``n_envs`` worlds stepped together, auto-resetting (:class:`~envs.vec_env.VecParticleEnv`)."""
-    return VecParticleEnv(task="navigation", num_envs=n_envs, name=NAME, **kwargs)
+# The entry points, as an MPE2 module ends (see envs/factories.py).
+raw_env = make_raw_env(CooperativeNavigationEnv)
+env = make_env(raw_env)
+parallel_env = parallel_wrapper_fn(env)
+vec_env = make_vec_env(CooperativeNavigationEnv)

@@ -119,6 +119,10 @@ class WorldConfig:
         return WorldConfig(**values)
 
 
+# The world's settings: every env takes exactly these keyword arguments (and the zoo validates them).
+WORLD_KEYS: tuple[str, ...] = tuple(f.name for f in fields(WorldConfig))
+
+
 def check_points(name: str, value: Any, shape: tuple[int, ...]) -> np.ndarray:
     """``value`` as a float64 array of exactly ``shape`` with finite entries, else ``ValueError``."""
     try:

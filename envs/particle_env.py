@@ -17,7 +17,8 @@ class ParticleParallelEnv(ParticleEnvBase, ParallelEnv):
     Observations are float32 (obs_dim,), rewards Python floats, terminations/truncations Python
     bools, and ``infos[agent] = {"success": bool, "n_visited": int, "collisions": int}`` (this
     step's collisions of that agent). Once the episode ends ``agents`` is ``[]``; call ``reset``.
-    ``reset(seed=s)`` seeds the world's generator with ``s``; ``reset()`` goes on drawing from it,
+    Keyword arguments: ``render_mode`` and the world's settings, the fields of
+    :class:`~envs.core.WorldConfig`. ``reset(seed=s)`` seeds the world's generator with ``s``; ``reset()`` goes on drawing from it,
     which is what world b of a :class:`~envs.vec_env.VecParticleEnv` seeded ``s - b`` does when it
     auto-resets. ``options`` are accepted and ignored.
     """
@@ -30,36 +31,10 @@ class ParticleParallelEnv(ParticleEnvBase, ParallelEnv):
         "render_fps": RENDER_FPS,
     }
 
-    def __init__(
-        self,
-        n_agents: int = 3,
-        max_cycles: int = 200,
-        static_goals: bool = False,
-        goals: Any = None,
-        goal_radius: float = 0.02,
-        dt: float = 0.02,
-        damping: float = 0.9,
-        mass: float = 1.0,
-        max_speed: float = 1.0,
-        agent_diameter: float = 0.05,
-        collision_cost: float = 1.0,
-        arena_size: float = 1.0,
-        force_scaling: str = "paper",
-        observe_visited: bool = False,
-        render_mode: str | None = None,
-    ) -> None:
+    def __init__(self, render_mode: str | None = None, **world_kwargs: Any) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}")
-        self._init_world(
-            self.task,
-            1,
-            dict(
-                n_agents=n_agents, max_cycles=max_cycles, static_goals=static_goals, goals=goals,
-                goal_radius=goal_radius, dt=dt, damping=damping, mass=mass, max_speed=max_speed,
-                agent_diameter=agent_diameter, collision_cost=collision_cost, arena_size=arena_size,
-                force_scaling=force_scaling, observe_visited=observe_visited,
-            ),
-        )  # fmt: skip
+        self._init_world(self.task, 1, world_kwargs)
         self.render_mode = render_mode
         self.agents: list[str] = []
         self._started = False

@@ -26,44 +26,18 @@ class VecParticleEnv(ParticleEnvBase):
       ``infos[agent]`` also holds ``success`` (B,) bool, ``n_visited`` (B,) int64 and
       ``collisions`` (B,) int64 of this step, all from before the reset.
 
-    Every returned array is fresh and owned by one agent's entry, so callers may keep or modify it.
+    Keyword arguments besides ``task``, ``num_envs`` and ``name``: the world's settings, the fields
+    of :class:`~envs.core.WorldConfig`. Every returned array is fresh and owned by one agent's
+    entry, so callers may keep or modify it.
     ``agents`` always lists every agent: worlds never stay finished.
     """
 
-    def __init__(
-        self,
-        task: str = "collection",
-        num_envs: int = 1,
-        n_agents: int = 3,
-        max_cycles: int = 200,
-        static_goals: bool = False,
-        goals: Any = None,
-        goal_radius: float = 0.02,
-        dt: float = 0.02,
-        damping: float = 0.9,
-        mass: float = 1.0,
-        max_speed: float = 1.0,
-        agent_diameter: float = 0.05,
-        collision_cost: float = 1.0,
-        arena_size: float = 1.0,
-        force_scaling: str = "paper",
-        observe_visited: bool = False,
-        name: str | None = None,
-    ) -> None:
+    def __init__(self, task: str = "collection", num_envs: int = 1, name: str | None = None, **world_kwargs: Any) -> None:
         if task not in TASKS:
             raise ValueError(f"task must be one of {TASKS}, got {task!r}")
         if isinstance(num_envs, bool) or not isinstance(num_envs, numbers.Integral) or num_envs < 1:
             raise ValueError(f"n_envs (num_envs) must be a positive integer, got {num_envs!r}")
-        self._init_world(
-            task,
-            num_envs,
-            dict(
-                n_agents=n_agents, max_cycles=max_cycles, static_goals=static_goals, goals=goals,
-                goal_radius=goal_radius, dt=dt, damping=damping, mass=mass, max_speed=max_speed,
-                agent_diameter=agent_diameter, collision_cost=collision_cost, arena_size=arena_size,
-                force_scaling=force_scaling, observe_visited=observe_visited,
-            ),
-        )  # fmt: skip
+        self._init_world(task, num_envs, world_kwargs)
         self.num_envs = self.world.num_worlds
         self.agents: list[str] = self.possible_agents[:]
         self.metadata: dict[str, Any] = {

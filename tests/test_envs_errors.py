@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+from dataclasses import fields
+
 import numpy as np
 import pytest
 
 import envs
 from envs import cooperative_collection_v0
+from envs.core import WORLD_KEYS, WorldConfig
 
 
 def good_actions(shape: tuple[int, ...] = (2,)) -> dict[str, np.ndarray]:
@@ -160,3 +163,37 @@ def test_bad_state_for_the_test_hook(env: envs.ParticleParallelEnv) -> None:
         env.set_state(positions=np.zeros((3, 2)), visited=[1, 0, 0])
     with pytest.raises(ValueError, match=r"unknown agent 'agent_3'; expected one of"):
         env.observation_space("agent_3")
+
+
+# --------------------------------------------------------------------------- one source for the settings
+FACTORIES = {
+    "parallel_env": lambda **kw: cooperative_collection_v0.parallel_env(**kw),
+    "env": lambda **kw: cooperative_collection_v0.env(**kw),
+    "raw_env": lambda **kw: cooperative_collection_v0.raw_env(**kw),
+    "vec_env": lambda **kw: cooperative_collection_v0.vec_env(2, **kw),
+    "make": lambda **kw: envs.make("CooperativeNavigation-v0", **kw),
+    "make_vec": lambda **kw: envs.make_vec("CooperativeNavigation-v0", 2, **kw),
+}
+
+
+@pytest.mark.parametrize("factory", list(FACTORIES))
+def test_every_factory_takes_exactly_the_world_settings(factory: str) -> None:
+    assert tuple(f.name for f in fields(WorldConfig)) == WORLD_KEYS
+    # Every field of WorldConfig, at a value other than its default, reaches the world.
+    settings = {"n_agents": 2, "max_cycles": 7, "static_goals": True, "goals": [[0.1, 0.2], [0.3, 0.4]],
+                "goal_radius": 0.1, "dt": 0.01, "damping": 0.5, "mass": 2.0, "max_speed": 0.5,
+                "agent_diameter": 0.1, "collision_cost": 0.5, "arena_size": 0.7, "force_scaling": "dt",
+                "observe_visited": True}  # fmt: skip
+    assert sorted(settings) == sorted(WORLD_KEYS)
+    built = FACTORIES[factory](**settings)
+    config = getattr(built, "unwrapped", built).world.config  # AEC envs wrap the parallel one
+    for key, value in settings.items():
+        assert np.array_equal(getattr(config, key), value), key
+    with pytest.raises(TypeError, match=r"unknown world setting\(s\) \['n_agent'\]"):
+        FACTORIES[factory](n_agent=2)
+
+
+def test_parallel_env_is_the_env_class_itself() -> None:
+    env = cooperative_collection_v0.parallel_env(n_agents=2)
+    assert type(env) is cooperative_collection_v0.CooperativeCollectionEnv
+    assert type(cooperative_collection_v0.raw_env().unwrapped) is cooperative_collection_v0.CooperativeCollectionEnv

@@ -9,10 +9,11 @@ from scipy import stats
 from scipy.signal import savgol_filter
 from stable_baselines3.common.noise import NormalActionNoise
 
+from envs.core import WORLD_KEYS
 from sb3_br.algos import ALGOS
 from sb3_br.zoo.config import CONFIG_DIR, load_run_config, make_envs, make_model, read_yaml
 from sb3_br.zoo.plots import mean_and_band, smooth
-from sb3_br.zoo.schema import eval_kwargs, parse_key_values, parse_value
+from sb3_br.zoo.schema import env_parameters, eval_kwargs, parse_key_values, parse_value
 from sb3_br.zoo.utils import ZooError
 
 CONFIG_ALGOS = ["br_td3", "br_sac", "maddpg", "masac", "itd3", "isac"]
@@ -164,3 +165,7 @@ def test_band_is_a_70_percent_t_interval_of_the_mean():
     assert np.allclose([low[0], high[0]], [3.0 - half, 3.0 + half])
     one = mean_and_band([np.array([1.0, 2.0])])
     assert np.array_equal(one[1], one[0]) and np.array_equal(one[2], one[0])
+
+
+def test_env_keys_are_the_world_settings():
+    assert list(env_parameters()) == list(WORLD_KEYS)

@@ -8,6 +8,7 @@ before anything is built or written.
 from __future__ import annotations
 
 import ast
+import dataclasses
 import difflib
 import inspect
 import re
@@ -16,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from envs.vec_env import VecParticleEnv
+from envs.core import WorldConfig
 from sb3_br.common.br.learner import COST_ESTIMATES
 from sb3_br.common.br.policies import BR_MODES
 from sb3_br.common.team import TeamAlgorithm
@@ -184,13 +185,10 @@ def algo_parameters(algo_cls: type[TeamAlgorithm]) -> dict[str, Check]:
 
 
 def env_parameters() -> dict[str, Check]:
-    """Keyword arguments every particle world accepts (``envs.make_vec``), typed by their defaults."""
-    checks: dict[str, Check] = {}
-    for param in inspect.signature(VecParticleEnv.__init__).parameters.values():
-        if param.name in ("self", "task", "num_envs", "name"):
-            continue
-        checks[param.name] = _pos_int if param.name == "n_agents" else _check_for_default(param.default)
-    return checks
+    """Keyword arguments every particle world accepts (the fields of ``WorldConfig``), typed by their defaults."""
+    return {
+        f.name: _pos_int if f.name == "n_agents" else _check_for_default(f.default) for f in dataclasses.fields(WorldConfig)
+    }
 
 
 def describe(value: Any) -> str:
