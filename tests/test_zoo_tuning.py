@@ -14,6 +14,7 @@ from sb3_br.algos import ALGOS
 from sb3_br.zoo.config import load_run_config
 from sb3_br.zoo.hyperparams_opt import HYPERPARAMS_SAMPLER
 from sb3_br.zoo.schema import validate_hyperparams
+from sb3_br.zoo.utils import redact
 
 # 200 steps, two pruning evaluations, no pruner: every trial must complete.
 TUNE = ["train", "--algo", "br_td3", "--env", "CooperativeCollection-v0", "-n", "200", "-f", "logs", "-optimize",
@@ -78,3 +79,48 @@ def test_every_sampler_gives_valid_hyperparameters(algo: str):
         assert ("br_mode" in sampled) == algo.startswith("br_")
         assert ("ent_coef" in sampled) == algo.endswith("sac")
         assert ("noise_std" in sampled) == (not algo.endswith("sac"))
+
+
+SECRET_URL = "postgresql://u:secret@127.0.0.1:1/db"  # port 1: nothing listens there
+
+
+def test_an_unreachable_database_is_one_line_without_the_password(tmp_path: pathlib.Path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    code, out, err = call_main([*TUNE, "-n", "40", "--n-trials", "1", "--storage", SECRET_URL], capsys)
+    assert code == 2
+    assert err.count("\n") == 1
+    # psycopg 3 is the postgres extra, which make test installs; without it the error names the extra.
+    assert err.startswith(("sb3-br train: error: cannot reach the database of storage 'postgresql://u:***@127.0.0.1:1/db'",
+                           "sb3-br train: error: cannot open storage 'postgresql://u:***@127.0.0.1:1/db': no PostgreSQL"))
+    assert "secret" not in err + out
+    assert not (tmp_path / "logs").exists()  # nothing written before the error
+
+
+def test_args_yml_and_command_txt_hold_no_password(tmp_path: pathlib.Path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    argv = ["train", "--algo", "br_td3", "--env", "CooperativeCollection-v0", "-n", "20", "--seed", "0", "-f", "logs",
+            "--eval-freq", "-1", "--verbose", "0", "--storage", SECRET_URL, *TINY_ENV,
+            "-params", "learning_starts:50", "buffer_size:1000"]
+    code, out, err = call_main(argv, capsys)
+    assert code == 0, err
+    run = tmp_path / "logs" / "br_td3" / "CooperativeCollection-v0_1"
+    args = yaml.safe_load((run / "CooperativeCollection-v0" / "args.yml").read_text())
+    assert args["storage"] == "postgresql://u:***@127.0.0.1:1/db" and args["seed"] == 0
+    command = (run / "command.txt").read_text()
+    assert "--storage postgresql://u:***@127.0.0.1:1/db" in command and command.startswith("sb3-br train")
+    files = [p for p in run.rglob("*") if p.is_file() and p.suffix in (".yml", ".txt", ".json", ".csv")]
+    assert files and all("secret" not in p.read_text() for p in files)
+    assert "secret" not in out + err
+
+
+@pytest.mark.parametrize(("text", "expected"), [
+    ("postgresql://u:secret@h:5432/db", "postgresql://u:***@h:5432/db"),
+    ("postgresql+psycopg://:secret@h/db", "postgresql+psycopg://:***@h/db"),
+    ("cannot open storage 'mysql://u:p@ss@h/db': refused", "cannot open storage 'mysql://u:***@h/db': refused"),
+    ("sb3-br train --storage=postgresql://u:s%40cret@h/db -n 5", "sb3-br train --storage=postgresql://u:***@h/db -n 5"),
+    ("postgresql://u@h/db?password=secret&sslmode=require", "postgresql://u@h/db?password=***&sslmode=require"),
+    ("sqlite:////tmp/optuna.db and study.log and http://h:80/x", "sqlite:////tmp/optuna.db and study.log and http://h:80/x"),
+])  # fmt: skip
+def test_redact_hides_every_password(text: str, expected: str):
+    assert redact(text) == expected
+    assert redact({"storage": text, "list": [text, 3]}) == {"storage": expected, "list": [expected, 3]}

@@ -32,7 +32,7 @@ from sb3_br.common.callbacks import TeamEvalCallback
 from sb3_br.common.team import TeamAlgorithm
 from sb3_br.zoo.config import RunConfig, make_envs, make_model
 from sb3_br.zoo.schema import plain
-from sb3_br.zoo.utils import create_run_folder, write_text, write_yaml
+from sb3_br.zoo.utils import create_run_folder, redact, write_text, write_yaml
 
 # The evaluation env's seed is the run's seed plus this: never one of the training worlds' seeds
 # (world b of the training batch is seeded seed + b).
@@ -167,10 +167,11 @@ class ExperimentManager:
         params_path = self.save_path / cfg.env_key
         params_path.mkdir(exist_ok=True)
         write_yaml(params_path / "config.yml", plain(cfg.hyperparams))
-        write_yaml(params_path / "args.yml", plain({**self.args_record, "seed": self.seed}))
+        # No password of a --storage URL (or any other) in the run folder: it gets copied and shared.
+        write_yaml(params_path / "args.yml", redact(plain({**self.args_record, "seed": self.seed})))
         write_yaml(params_path / "env_kwargs.yml", resolved_env)
         if self.command:
-            write_text(self.save_path / "command.txt", self.command + "\n")
+            write_text(self.save_path / "command.txt", redact(self.command) + "\n")
         if opts.verbose >= 1:
             print(f"Log path: {self.save_path}")
         return model, eval_env

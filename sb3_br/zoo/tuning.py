@@ -2,11 +2,14 @@
 
 - Storage: a local SQLite file ``{log_folder}/optuna.db`` by default (no server), a journal file
   (a path ending in ``.log``: ``JournalStorage`` over a locked ``JournalFileBackend``, safe for
-  several processes and for NFS), or any SQLAlchemy RDB URL (``sqlite:///x.db``, ``postgresql://...``).
-  Workers started separately on one storage and study name share the study.
+  several processes and for NFS), or any SQLAlchemy RDB URL (``sqlite:///x.db``,
+  ``postgresql://user:password@host/db``: psycopg 3, the ``postgres`` extra, see :func:`rdb_url`).
+  Workers started separately on one storage and study name share the study. Messages and the
+  report name the storage with its password replaced by ``***`` (:func:`sb3_br.zoo.utils.redact`).
 - ``--n-jobs J`` starts J local worker *processes* on the storage, not Optuna threads as rl-zoo
   does: each agent's learner swaps its own random state into the process-global generators
-  (``sb3_br.common.rng``), which two threads would interleave.
+  (``sb3_br.common.rng``), which two threads would interleave. The workers end with the command,
+  on ``SIGTERM`` or ``kill -9`` (:func:`sb3_br.zoo.workers.worker_pool`).
 - Each trial trains with sampled hyperparameters (``hyperparams_opt``) and reports the mean
   evaluation reward ``--n-evaluations`` times to the pruner (:class:`TrialEvalCallback`).
 - Results: ``{log_folder}/{algo}/report_{env}_{n}-trials-{steps}-{sampler}-{pruner}_{time}.csv``
@@ -16,13 +19,12 @@
 from __future__ import annotations
 
 import csv
+import importlib.util
 import io
-import multiprocessing
 import os
 import pathlib
 import time
 import warnings
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from typing import Any
 
@@ -31,7 +33,8 @@ from sb3_br.zoo.config import RunConfig, make_envs, make_model
 from sb3_br.zoo.exp_manager import EVAL_SEED_OFFSET, TrainOptions, eval_schedule, with_hyperparams
 from sb3_br.zoo.hyperparams_opt import HYPERPARAMS_SAMPLER
 from sb3_br.zoo.schema import plain, validate_hyperparams
-from sb3_br.zoo.utils import ZooError, first_line, write_text
+from sb3_br.zoo.utils import ZooError, first_line, redact, write_text
+from sb3_br.zoo.workers import worker_pool
 
 
 @dataclass
@@ -75,35 +78,76 @@ def open_storage(url: str) -> Any:
 
         parent = pathlib.Path(url).resolve().parent
         if not parent.is_dir() or not os.access(parent, os.W_OK):
-            raise ZooError(f"cannot open storage {url!r}: folder {parent} does not exist or is not writable")
+            raise ZooError(f"cannot open storage {redact(url)!r}: folder {parent} does not exist or is not writable")
         try:
             # An open-based lock (O_EXCL) rather than a symlink: it works on every local file system.
             return optuna.storages.JournalStorage(JournalFileBackend(url, lock_obj=JournalFileOpenLock(url)))
         except OSError as exc:
-            raise ZooError(f"cannot open storage {url!r}: {first_line(exc)}") from None
+            raise ZooError(f"cannot open storage {redact(url)!r}: {redact(first_line(exc))}") from None
     if "://" not in url:
-        raise ZooError(f"cannot open storage {url!r}: expected an RDB URL (sqlite:///path.db, "
+        raise ZooError(f"cannot open storage {redact(url)!r}: expected an RDB URL (sqlite:///path.db, "
                        "postgresql://...) or a journal file ending in .log")
+    return _open_rdb(optuna, url)
+
+
+def rdb_url(url: str) -> str:
+    """The SQLAlchemy URL for ``url``: a plain ``postgresql://`` names psycopg 3 when psycopg2 is missing.
+
+    SQLAlchemy 2.0 reads ``postgresql://`` as psycopg2 (2.1 as psycopg 3); the ``postgres`` extra
+    installs psycopg 3 only, so the URL is pointed at the driver that is there
+    (``postgresql+psycopg://``) rather than pulling in a second driver. An explicit
+    ``postgresql+driver://`` is kept as given.
+
+    :param url: the ``--storage`` URL
+    :return: the URL to hand to SQLAlchemy
+    """
+    if url.startswith("postgresql://") and importlib.util.find_spec("psycopg2") is None:
+        if importlib.util.find_spec("psycopg") is None:
+            raise ZooError(f"cannot open storage {redact(url)!r}: no PostgreSQL driver; "
+                           "pip install 'sb3-br[postgres]' (psycopg 3)")
+        return "postgresql+psycopg://" + url[len("postgresql://"):]
+    return url
+
+
+def _open_rdb(optuna: Any, url: str) -> Any:
+    shown = redact(url)  # every message below names the storage without its password
     engine_kwargs: dict[str, Any] = {}
-    if url.startswith("sqlite:///"):
+    sqlite = url.startswith("sqlite:///")
+    if sqlite:
         path = url[len("sqlite:///"):]
         if path and path != ":memory:" and not pathlib.Path(path).resolve().parent.is_dir():
-            raise ZooError(f"cannot open storage {url!r}: folder {pathlib.Path(path).resolve().parent} does not exist")
+            raise ZooError(f"cannot open storage {shown!r}: folder {pathlib.Path(path).resolve().parent} does not exist")
         # Wait for a writer instead of failing with "database is locked" when workers share the file.
         engine_kwargs = {"connect_args": {"timeout": 60}}
-    from sqlalchemy.exc import IntegrityError, OperationalError
+    elif url.startswith("postgresql") and "connect_timeout" not in url:
+        # A host that drops packets would otherwise hang the command for minutes before the error.
+        engine_kwargs = {"connect_args": {"connect_timeout": 10}}
+    from sqlalchemy.exc import DBAPIError, IntegrityError, OperationalError, ProgrammingError
 
+    sa_url = rdb_url(url)
     for attempt in range(6):
         try:
-            return optuna.storages.RDBStorage(url, engine_kwargs=engine_kwargs)
-        except (IntegrityError, OperationalError) as exc:
-            # Two workers creating one fresh SQLite file race on its schema: the loser retries.
+            return optuna.storages.RDBStorage(sa_url, engine_kwargs=engine_kwargs)
+        except OperationalError as exc:
+            if not sqlite:  # the server is not there, or it refused the login: no use retrying
+                raise ZooError(f"cannot reach the database of storage {shown!r}: {redact(_driver_error(exc))}") from None
             if attempt == 5:
-                raise ZooError(f"cannot open storage {url!r}: {first_line(exc)}") from None
+                raise ZooError(f"cannot open storage {shown!r}: {redact(_driver_error(exc))}") from None
+            time.sleep(0.1 * (attempt + 1))  # two workers creating one fresh SQLite file race on its schema
+        except (IntegrityError, ProgrammingError) as exc:
+            # Two workers creating the schema of one fresh database race on its tables: the loser retries.
+            if attempt == 5:
+                raise ZooError(f"cannot open storage {shown!r}: {redact(_driver_error(exc))}") from None
             time.sleep(0.1 * (attempt + 1))
         except Exception as exc:  # a bad URL, an unknown dialect, a driver that is not installed
-            raise ZooError(f"cannot open storage {url!r}: {first_line(exc)}") from None
+            message = _driver_error(exc) if isinstance(exc, DBAPIError) else first_line(exc)
+            raise ZooError(f"cannot open storage {shown!r}: {redact(message)}") from None
     raise AssertionError("unreachable")
+
+
+def _driver_error(exc: Any) -> str:
+    """The first line of the driver's own message (without SQLAlchemy's ``(psycopg.OperationalError)`` prefix)."""
+    return first_line(getattr(exc, "orig", None) or exc)
 
 
 def _sampler(optuna: Any, name: str, seed: int, n_startup_trials: int) -> Any:
@@ -207,7 +251,8 @@ def create_study(cfg: RunConfig, opts: TrainOptions, tune: TuneOptions, url: str
             )
         except Exception as exc:  # a concurrent worker created it in between: load it next time
             if attempt == 4:
-                raise ZooError(f"cannot create study {study_name!r} in {url!r}: {first_line(exc)}") from None
+                raise ZooError(f"cannot create study {study_name!r} in {redact(url)!r}: "
+                               f"{redact(first_line(exc))}") from None
             time.sleep(0.1 * (attempt + 1))
     raise AssertionError("unreachable")
 
@@ -230,14 +275,14 @@ def hyperparameters_optimization(cfg: RunConfig, opts: TrainOptions, tune: TuneO
     study_name = tune.study_name or f"{cfg.algo}_{cfg.env_key}"
     create_study(cfg, opts, tune, url, study_name, 0, _n_evaluations(cfg, tune))  # opens and validates
     if opts.verbose >= 1:
-        print(f"Optimizing {cfg.algo} on {cfg.env_key}: study {study_name!r} in {url}, "
+        print(f"Optimizing {cfg.algo} on {cfg.env_key}: study {study_name!r} in {redact(url)}, "
               f"sampler {tune.sampler}, pruner {tune.pruner}, {tune.n_trials} trials on {tune.n_jobs} worker(s)")
     try:
         if tune.n_jobs == 1:
             run_worker(cfg, opts, tune, url, study_name)
         else:
-            context = multiprocessing.get_context("spawn")  # no forked torch state in the workers
-            with ProcessPoolExecutor(max_workers=tune.n_jobs, mp_context=context) as pool:
+            # Spawned workers that end with this process (SIGTERM or kill -9): nothing sleeps on after it.
+            with worker_pool(tune.n_jobs) as pool:
                 futures = [pool.submit(run_worker, cfg, opts, tune, url, study_name, i,
                                        _share(tune.n_trials, tune.n_jobs, i)) for i in range(tune.n_jobs)]
                 for future in futures:
@@ -276,7 +321,7 @@ def write_report(cfg: RunConfig, opts: TrainOptions, tune: TuneOptions, url: str
         entry.update(best.user_attrs.get("hyperparams", {}))
         import yaml
 
-        header = (f"# Best trial {best.number} of study {study_name!r} ({url}): mean evaluation reward "
+        header = (f"# Best trial {best.number} of study {study_name!r} ({redact(url)}): mean evaluation reward "
                   f"{best.value:.4g}\n# Params: {best.params}\n")
         write_text(folder / f"{name}_best.yml", header + yaml.safe_dump({cfg.env_key: plain(entry)}, sort_keys=True))
         print(f"Best trial {best.number}: value {best.value:.4g}, params {best.params}")

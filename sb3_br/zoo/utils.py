@@ -1,10 +1,11 @@
-"""Small helpers of the zoo: the user-error type, atomic file writes, rl-zoo's run folders."""
+"""Small helpers of the zoo: the user-error type, atomic file writes, rl-zoo's run folders, redaction."""
 
 from __future__ import annotations
 
 import glob
 import os
 import pathlib
+import re
 from typing import Any
 
 import yaml
@@ -55,3 +56,26 @@ def first_line(exc: BaseException) -> str:
         if line.strip():
             return line.strip()
     return type(exc).__name__
+
+
+# ``scheme://user:password@`` (the password runs to the last ``@`` before a blank or a quote, so a
+# password with a raw ``@`` is hidden whole) and ``password=...`` in a query string or conninfo.
+_URL_PASSWORD = re.compile(r"(?P<head>\b[A-Za-z][A-Za-z0-9+.\-]*://[^\s:/@'\"]*:)[^\s'\"]*@")
+_PARAM_PASSWORD = re.compile(r"(?P<head>\b(?:password|passwd|pwd)=)[^\s&'\"]*", re.IGNORECASE)
+
+
+def redact(value: Any) -> Any:
+    """``value`` with the password of every ``scheme://user:password@host`` URL (and every
+    ``password=...`` parameter) replaced by ``***``: for messages, logs, ``args.yml`` and ``command.txt``.
+
+    :param value: a URL, a command line, any message, or a dict / list / tuple of them (redacted
+        item by item); anything else is returned as it is
+    :return: the same value without credentials
+    """
+    if isinstance(value, str):
+        return _PARAM_PASSWORD.sub(r"\g<head>***", _URL_PASSWORD.sub(r"\g<head>***@", value))
+    if isinstance(value, dict):
+        return {k: redact(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return type(value)(redact(v) for v in value)
+    return value
