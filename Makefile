@@ -20,6 +20,8 @@ demo: $(STAMP)
 
 test: $(STAMP)
 	$(BIN)/ruff check .
+	# A PostgreSQL server for tests/test_postgres.py (apt, once); outside CI a failed install only skips that test.
+	bash tests/scripts/ensure_postgres.sh
 	# Two workers for two cores, one torch thread each: small networks run faster single-threaded.
 	OMP_NUM_THREADS=1 $(BIN)/python -m pytest -q -n 2
 
