@@ -132,3 +132,74 @@ def test_kill_9_without_prctl_the_watch_thread_ends_the_workers(tmp_path: pathli
 
 def test_parent_death_signal_is_accepted_on_linux():
     assert set_parent_death_signal(signal.SIGTERM)
+
+
+def _spawned_workers(pid: int) -> dict[int, str]:
+    """The pool workers among the children of ``pid`` (not multiprocessing's resource tracker)."""
+    found = {}
+    for child, start in children(pid).items():
+        try:
+            cmdline = pathlib.Path(f"/proc/{child}/cmdline").read_bytes().decode(errors="replace")
+        except OSError:
+            continue
+        if "spawn_main" in cmdline:
+            found[child] = start
+    return found
+
+
+def test_kill_9_of_optimize_n_jobs_leaves_no_worker(tmp_path: pathlib.Path):
+    """``sb3-br train -optimize --n-jobs 2``, killed while both workers train a trial."""
+    import optuna
+
+    url = f"sqlite:///{tmp_path / 'study.db'}"
+    args = ["train", "--algo", "br_td3", "--env", "CooperativeCollection-v0", "-n", "1000000", "-f", "logs",
+            "-optimize", "--n-jobs", "2", "--n-trials", "2", "--pruner", "none", "--sampler", "random",
+            "--storage", url, "--study-name", "s", "--seed", "0"]
+    proc = subprocess.Popen([sys.executable, "-m", "sb3_br.zoo", *args], cwd=tmp_path, env=cli_env(),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+    def running() -> bool:
+        if proc.poll() is not None:
+            pytest.fail(f"the tuning ended early ({proc.returncode}): {proc.communicate()[1]}")
+        if not (tmp_path / "study.db").is_file():
+            return False
+        try:
+            trials = optuna.load_study(study_name="s", storage=url).trials
+        except Exception:  # the study is not created yet
+            return False
+        return sum(t.state.name == "RUNNING" for t in trials) == 2
+
+    try:
+        wait_until(running, timeout=120, what="both workers to run a trial")
+        kids = children(proc.pid)
+        assert len(_spawned_workers(proc.pid)) == 2, kids
+    except BaseException:
+        proc.kill()
+        proc.communicate()
+        raise
+    assert kill_and_check(proc, kids, signal.SIGKILL) == -signal.SIGKILL
+
+
+def test_sigterm_to_reproduce_n_jobs_ends_its_runs_and_exits_143(tmp_path: pathlib.Path):
+    """``sb3-br reproduce --n-jobs 2`` at the full budget, stopped with SIGTERM while two runs train."""
+    args = ["reproduce", "-f", "out", "--algos", "br_td3-d", "--seeds", "0", "1", "--goals", "random",
+            "--n-jobs", "2"]
+    proc = subprocess.Popen([sys.executable, "-m", "sb3_br.zoo", *args], cwd=tmp_path, env=cli_env(),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+    def training() -> bool:
+        if proc.poll() is not None:
+            pytest.fail(f"reproduce ended early ({proc.returncode}): {proc.communicate()[1]}")
+        # Each run writes its config into its folder once its team is built, just before it trains.
+        return len(list(tmp_path.glob("out/runs/*/*/seed_*/*/config.yml"))) == 2
+
+    try:
+        wait_until(training, timeout=120, what="both runs to start training")
+        kids = children(proc.pid)
+        assert len(_spawned_workers(proc.pid)) == 2, kids
+    except BaseException:
+        proc.kill()
+        proc.communicate()
+        raise
+    assert kill_and_check(proc, kids, signal.SIGTERM) == 128 + signal.SIGTERM
+    assert not list(tmp_path.glob("out/runs/*/*/seed_*/done.json"))  # no run went on to finish
