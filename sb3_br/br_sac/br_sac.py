@@ -27,9 +27,7 @@ class BRSACLearner(BRLearnerMixin, SAC):
 
     policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"MlpPolicy": BRSACPolicy}
     policy: BRSACPolicy
-
-    def __init__(self, policy: Any, env: Any, *args: Any, ent_coef: str | float = "auto_0.2", **kwargs: Any) -> None:
-        super().__init__(policy, env, *args, ent_coef=ent_coef, **kwargs)
+    default_kwargs: ClassVar[dict[str, Any]] = {**BRLearnerMixin.default_kwargs, "ent_coef": "auto_0.2"}
 
     def _entropy_step(self, log_prob: th.Tensor) -> th.Tensor:
         """SB3's entropy-coefficient update; returns α for this step (detached)."""

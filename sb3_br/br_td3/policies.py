@@ -13,8 +13,8 @@ class BRTD3Policy(BRPolicyMixin, TD3Policy):
 
     Extra keyword arguments: ``layout`` (the agent's place in the team, which the algorithm fills
     in), ``br_mode`` (``"dyadic"``, Eq. 18, or ``"nature"``, Eq. 17), ``br_net_arch`` (default:
-    the critics'). ``net_arch`` defaults to
-    (64, 64) (Table A3); everything else is ``TD3Policy``'s.
+    the critics'). Everything else is ``TD3Policy``'s (the learner's defaults: (64, 64) hidden
+    layers, Table A3).
     """
 
 

@@ -26,6 +26,7 @@ from sb3_br.common import save_load
 from sb3_br.common.agent_view import AgentSpaceEnv, PrefixedLogger, store_own_transition
 from sb3_br.common.layout import AgentLayout
 from sb3_br.common.rng import AgentRNG
+from sb3_br.common.utils import with_defaults
 from sb3_br.common.vec_env import MultiAgentVecEnv, TeamStep, as_team_env
 
 # Keyword arguments that belong to the team, never forwarded to a learner as such.
@@ -84,6 +85,8 @@ class TeamAlgorithm:
     """
 
     learner_class: ClassVar[type[OffPolicyAlgorithm]]
+    # The algorithm's learner defaults where they differ from SB3's, for learners that cannot carry
+    # them (SB3's own classes: ITD3, ISAC); the learners written here carry theirs (``default_kwargs``).
     default_learner_kwargs: ClassVar[dict[str, Any]] = {}
     # Whether the learner takes ``layout=AgentLayout`` (the families written here); SB3's own do not.
     learner_takes_layout: ClassVar[bool] = False
@@ -148,15 +151,11 @@ class TeamAlgorithm:
         assert self.env is not None
         return self.env.num_envs
 
-    def _learner_specific_kwargs(self, agent_index: int) -> dict[str, Any]:
-        """Keyword arguments the team adds for agent ``agent_index``: its layout, to learners that take one."""
-        return {"layout": self.layouts[self.agent_names[agent_index]]} if self.learner_takes_layout else {}
-
     def _learner_kwargs_for(self, agent: str) -> dict[str, Any]:
         unknown = sorted(set(self.agent_kwargs) - set(self.agent_names))
         if unknown:
             raise ValueError(f"agent_kwargs names unknown agents {unknown}; the env's agents are {self.agent_names}.")
-        kwargs = {**self.default_learner_kwargs, **self.learner_kwargs, **self.agent_kwargs.get(agent, {})}
+        kwargs = with_defaults(self.default_learner_kwargs, {**self.learner_kwargs, **self.agent_kwargs.get(agent, {})})
         for key in _TEAM_KWARGS:
             if key in kwargs:
                 raise ValueError(f"{key!r} is a team-level argument; pass it to the team, not per agent ({agent!r}).")
@@ -172,6 +171,7 @@ class TeamAlgorithm:
             seed_i = None if self.seed is None else self.seed + i
             rng = AgentRNG(seed_i)
             space_env = AgentSpaceEnv(self.observation_spaces[name], self.action_spaces[name], self.n_envs, name)
+            layout = {"layout": self.layouts[name]} if self.learner_takes_layout else {}
             with rng:  # SB3 seeds the global generators while it builds the networks.
                 learner = self.learner_class(
                     self.policy,
@@ -179,7 +179,8 @@ class TeamAlgorithm:
                     seed=seed_i,
                     device=self.device,
                     verbose=0,
-                    **{**self._learner_specific_kwargs(i), **self._learner_kwargs_for(name)},
+                    **layout,
+                    **self._learner_kwargs_for(name),
                 )
             learner.team_rng = rng
             self.agents[name] = learner

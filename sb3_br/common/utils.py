@@ -1,14 +1,59 @@
-"""Helpers every family may import: the default network size and atomic file writes."""
+"""Helpers every family may import: the default network size, learner defaults, atomic file writes."""
 
 from __future__ import annotations
 
+import copy
 import os
 import pathlib
 import tempfile
-from collections.abc import Callable
-from typing import IO
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from typing import IO, Any
+
+import numpy as np
+from gymnasium import spaces
+from stable_baselines3.common.noise import NormalActionNoise
 
 DEFAULT_NET_ARCH = [64, 64]  # Table A3: (64, 64) hidden layers for every network
+
+
+@dataclass(frozen=True)
+class GaussianNoise:
+    """A default ``action_noise``: ``N(0, std²)`` on each dimension of the learner's own
+    normalized action, built once the action's size is known (:func:`with_defaults`).
+
+    :param std: standard deviation on the normalized action
+    """
+
+    std: float
+
+    def build(self, action_space: spaces.Box) -> NormalActionNoise:
+        """The noise process for ``action_space``."""
+        dim = int(np.prod(action_space.shape))
+        return NormalActionNoise(np.zeros(dim), self.std * np.ones(dim))
+
+
+def with_defaults(
+    defaults: Mapping[str, Any], kwargs: Mapping[str, Any], action_space: spaces.Box | None = None
+) -> dict[str, Any]:
+    """A learner's keyword arguments: ``kwargs`` over an algorithm's ``defaults``.
+
+    ``policy_kwargs`` are merged key by key, so ``policy_kwargs={"n_critics": 1}`` keeps the
+    default ``net_arch``. A :class:`GaussianNoise` default is built for ``action_space`` (dropped
+    without one: SB3's ``load`` restores the saved noise); any given ``action_noise``, ``None``
+    included, wins over it.
+    """
+    own = copy.deepcopy(dict(defaults))  # the class attribute stays untouched
+    merged = {**own, **kwargs}
+    if "policy_kwargs" in own:
+        merged["policy_kwargs"] = {**own["policy_kwargs"], **(kwargs.get("policy_kwargs") or {})}
+    noise = merged.get("action_noise")
+    if isinstance(noise, GaussianNoise):
+        if action_space is None:
+            del merged["action_noise"]
+        else:
+            merged["action_noise"] = noise.build(action_space)
+    return merged
 
 
 def atomic_write(path: str | os.PathLike, write: Callable[[IO[bytes]], None]) -> pathlib.Path:

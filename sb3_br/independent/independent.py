@@ -7,7 +7,7 @@ SB3's own. They show what the best-response model and the native critic of br-AC
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, ClassVar
 
 from stable_baselines3 import SAC, TD3
 
@@ -23,11 +23,7 @@ class IndependentTeam(TeamAlgorithm):
     Other arguments: see :class:`~sb3_br.common.team.TeamAlgorithm`.
     """
 
-    def _learner_kwargs_for(self, agent: str) -> dict[str, Any]:
-        kwargs = super()._learner_kwargs_for(agent)
-        # Merge rather than replace, so policy_kwargs={"n_critics": 1} still gets (64, 64).
-        kwargs["policy_kwargs"] = {"net_arch": list(DEFAULT_NET_ARCH), **(kwargs.get("policy_kwargs") or {})}
-        return kwargs
+    default_learner_kwargs: ClassVar[dict[str, Any]] = {"policy_kwargs": {"net_arch": DEFAULT_NET_ARCH}}
 
 
 class ITD3(IndependentTeam):
@@ -54,4 +50,4 @@ class ISAC(IndependentTeam):
     """
 
     learner_class = SAC
-    default_learner_kwargs = {"ent_coef": "auto_0.2"}  # noqa: RUF012 (read-only class default, as in TeamAlgorithm)
+    default_learner_kwargs: ClassVar[dict[str, Any]] = {**IndependentTeam.default_learner_kwargs, "ent_coef": "auto_0.2"}

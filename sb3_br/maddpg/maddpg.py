@@ -4,28 +4,28 @@ from __future__ import annotations
 
 from typing import Any, ClassVar
 
-import numpy as np
 import torch as th
 from stable_baselines3 import TD3
-from stable_baselines3.common.noise import NormalActionNoise
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.utils import polyak_update
 from torch import nn
 from torch.nn import functional as F
 
 from sb3_br.common.centralized.learner import CentralizedBatch, CentralizedLearnerMixin, CentralizedTeam
+from sb3_br.common.utils import DEFAULT_NET_ARCH, GaussianNoise
 from sb3_br.maddpg.policies import MADDPGPolicy
 
-# Default exploration: N(0, 0.1²) added to each normalized action dimension (Gaussian exploration, §5).
-DEFAULT_NOISE_STD = 0.1
+DEFAULT_NOISE_STD = 0.1  # exploration N(0, 0.1²) on each normalized action dimension (Gaussian exploration, §5)
 
 
 class MADDPGLearner(CentralizedLearnerMixin, TD3):
     """Agent i of MADDPG: an SB3 ``TD3`` whose critic reads every agent's observation and the joint action.
 
-    MADDPG as published, expressed in TD3's knobs: one critic (``n_critics=1`` in the policy),
-    actor and targets updated every step (``policy_delay=1``), no target policy smoothing
-    (``target_policy_noise=0``). Set them to TD3's values (2, 2, 0.2) for a MATD3.
+    MADDPG as published, expressed in TD3's knobs (:attr:`default_kwargs`): one critic
+    (``policy_kwargs={"n_critics": 1}``), actor and targets updated every step (``policy_delay=1``),
+    no target policy smoothing (``target_policy_noise=0``), Gaussian exploration noise of
+    std 0.1 on the normalized action, (64, 64) hidden layers. Set the first three to TD3's values
+    (2, 2, 0.2) for a MATD3.
 
     Extra parameter ``layout``: see
     :class:`~sb3_br.common.centralized.learner.CentralizedLearnerMixin`; the others are TD3's.
@@ -33,21 +33,13 @@ class MADDPGLearner(CentralizedLearnerMixin, TD3):
 
     policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"MlpPolicy": MADDPGPolicy}
     policy: MADDPGPolicy
-
-    def __init__(
-        self,
-        policy: Any,
-        env: Any,
-        *args: Any,
-        policy_delay: int = 1,
-        target_policy_noise: float = 0.0,
-        target_noise_clip: float = 0.5,
-        **kwargs: Any,
-    ) -> None:
-        super().__init__(
-            policy, env, *args, policy_delay=policy_delay, target_policy_noise=target_policy_noise,
-            target_noise_clip=target_noise_clip, **kwargs,
-        )
+    default_kwargs: ClassVar[dict[str, Any]] = {
+        "policy_delay": 1,
+        "target_policy_noise": 0.0,
+        # Gaussian exploration on each normalized action dimension (§5); action_noise=None for none.
+        "action_noise": GaussianNoise(DEFAULT_NOISE_STD),
+        "policy_kwargs": {"net_arch": DEFAULT_NET_ARCH, "n_critics": 1},
+    }
 
     def next_policy(self) -> nn.Module:
         """Agent i's target actor ``μ_i†``: every critic's target takes agent i's next action from it."""
@@ -112,9 +104,3 @@ class MADDPG(CentralizedTeam):
     """
 
     learner_class = MADDPGLearner
-
-    def _learner_specific_kwargs(self, agent_index: int) -> dict[str, Any]:
-        dim = self.layouts[self.agent_names[agent_index]].own_dim
-        noise = NormalActionNoise(np.zeros(dim), DEFAULT_NOISE_STD * np.ones(dim))
-        # The user's action_noise (even None) overrides this default: learner kwargs come later.
-        return {**super()._learner_specific_kwargs(agent_index), "action_noise": noise}

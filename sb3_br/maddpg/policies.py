@@ -12,12 +12,11 @@ class MADDPGPolicy(CentralizedCriticMixin, TD3Policy):
     critic ``Q_i(s_0 … s_{N-1}, a_0 … a_{N-1})`` on every observation and the joint action, and
     their targets.
 
-    One critic by default (Lowe et al., 2017); ``n_critics=2`` gives clipped double-Q as in TD3.
     Extra keyword argument ``layout`` (the agent's place in the team, with every agent's
-    observation size; the algorithm fills it in); ``net_arch`` defaults to (64, 64); everything else is ``TD3Policy``'s.
+    observation size; the algorithm fills it in); everything else is ``TD3Policy``'s. MADDPG's
+    defaults (``MADDPGLearner.default_kwargs``) give it one critic, as Lowe et al. (2017), and
+    (64, 64) hidden layers; ``n_critics=2`` gives clipped double-Q as in TD3.
     """
-
-    default_n_critics = 1
 
 
 MlpPolicy = MADDPGPolicy

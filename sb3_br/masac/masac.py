@@ -28,11 +28,12 @@ class MASACLearner(CentralizedLearnerMixin, SAC):
 
     policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"MlpPolicy": MASACPolicy}
     policy: MASACPolicy
+    default_kwargs: ClassVar[dict[str, Any]] = {**CentralizedLearnerMixin.default_kwargs, "ent_coef": "auto_0.2"}
 
-    def __init__(self, policy: Any, env: Any, *args: Any, ent_coef: str | float = "auto_0.2", **kwargs: Any) -> None:
+    def __init__(self, policy: Any, env: Any, *args: Any, **kwargs: Any) -> None:
         if kwargs.get("use_sde", False):
             raise ValueError("MASAC does not support gSDE (use_sde=True).")
-        super().__init__(policy, env, *args, ent_coef=ent_coef, **kwargs)
+        super().__init__(policy, env, *args, **kwargs)
 
     def next_policy(self) -> nn.Module:
         """Agent i's current actor ``π_i``: every critic's target samples agent i's next action from it."""

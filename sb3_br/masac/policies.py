@@ -13,10 +13,9 @@ class MASACPolicy(CentralizedCriticMixin, SACPolicy):
     action, and their targets.
 
     Extra keyword argument ``layout`` (the agent's place in the team, with every agent's
-    observation size; the algorithm fills it in); ``net_arch`` defaults to (64, 64); everything else is ``SACPolicy``'s.
+    observation size; the algorithm fills it in); everything else is ``SACPolicy``'s (the
+    learner's defaults: (64, 64) hidden layers).
     """
-
-    default_n_critics = 2
 
 
 MlpPolicy = MASACPolicy

@@ -12,6 +12,7 @@ from sb3_br.common.agent_view import add_transition
 from sb3_br.common.br.buffers import JointReplayBuffer
 from sb3_br.common.layout import AgentLayout
 from sb3_br.common.team import TeamAlgorithm
+from sb3_br.common.utils import DEFAULT_NET_ARCH, with_defaults
 
 COST_ESTIMATES = ("max", "paper_min")
 
@@ -38,9 +39,13 @@ class BRLearnerMixin:
         team makes it, handed on to the buffer and the policy
     :param br_mode: ``"dyadic"`` (N-1 networks, Eq. 18) or ``"nature"`` (one network, Eq. 17)
     :param cost_estimate: ``"max"`` (``max(mean r - r_i, 0)``, default) or ``"paper_min"`` (Eq. 14 as printed)
+
+    Defaults that differ from SB3's are :attr:`default_kwargs`: (64, 64) hidden layers (Table A3).
     """
 
     layout: AgentLayout
+    # The algorithm's defaults where they differ from SB3's: the one place they are set (with_defaults).
+    default_kwargs: ClassVar[dict[str, Any]] = {"policy_kwargs": {"net_arch": DEFAULT_NET_ARCH}}
 
     def __init__(
         self,
@@ -57,6 +62,7 @@ class BRLearnerMixin:
             raise ValueError(f"cost_estimate must be one of {COST_ESTIMATES}, got {cost_estimate!r}.")
         if kwargs.get("n_steps", 1) != 1:
             raise ValueError("br-AC uses one-step targets (Eqs. 15-16); n_steps must be 1.")
+        kwargs = with_defaults(self.default_kwargs, kwargs, getattr(env, "action_space", None))
         super().__init__(policy, env, *args, _init_setup_model=False, **kwargs)  # type: ignore[call-arg]
         # SB3's load builds the learner without its arguments, then restores the saved attributes.
         self.layout = layout  # type: ignore[assignment]

@@ -16,7 +16,6 @@ from stable_baselines3.common.type_aliases import Schedule
 from torch import nn
 
 from sb3_br.common.layout import AgentLayout
-from sb3_br.common.utils import DEFAULT_NET_ARCH
 
 BR_MODES = ("dyadic", "nature")
 
@@ -85,10 +84,6 @@ class BRPolicyMixin:
 
     def __init__(
         self,
-        observation_space: spaces.Space,
-        action_space: spaces.Box,
-        lr_schedule: Schedule,
-        net_arch: list[int] | dict[str, list[int]] | None = None,
         *args: Any,
         layout: AgentLayout | None = None,
         br_mode: str = "dyadic",
@@ -101,8 +96,7 @@ class BRPolicyMixin:
         self.layout = layout
         self.br_mode = br_mode
         self.br_net_arch = list(br_net_arch) if br_net_arch is not None else None
-        net_arch = list(DEFAULT_NET_ARCH) if net_arch is None else net_arch
-        super().__init__(observation_space, action_space, lr_schedule, net_arch, *args, **kwargs)  # type: ignore[call-arg]
+        super().__init__(*args, **kwargs)  # type: ignore[call-arg]
 
     def _build(self, lr_schedule: Schedule) -> None:
         super()._build(lr_schedule)  # type: ignore[misc]

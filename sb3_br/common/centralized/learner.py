@@ -21,6 +21,7 @@ from torch import nn
 
 from sb3_br.common.layout import AgentLayout
 from sb3_br.common.team import TeamAlgorithm
+from sb3_br.common.utils import DEFAULT_NET_ARCH, with_defaults
 
 # Mixed into the team seed so the team's index stream never equals agent 0's stream (seed + 0).
 _INDEX_STREAM_TAG = 0x5EA4
@@ -74,6 +75,8 @@ class CentralizedLearnerMixin:
     policy: Any
     replay_buffer: ReplayBuffer | None
     layout: AgentLayout
+    # The algorithm's defaults where they differ from SB3's: the one place they are set (with_defaults).
+    default_kwargs: ClassVar[dict[str, Any]] = {"policy_kwargs": {"net_arch": DEFAULT_NET_ARCH}}
 
     def __init__(
         self,
@@ -90,6 +93,7 @@ class CentralizedLearnerMixin:
             raise ValueError("Centralized learners use one-step targets; n_steps must be 1.")
         if kwargs.get("replay_buffer_class") not in (None, ReplayBuffer):
             raise ValueError("Centralized learners need SB3's plain ReplayBuffer (the team reads its rows).")
+        kwargs = with_defaults(self.default_kwargs, kwargs, getattr(env, "action_space", None))
         super().__init__(policy, env, *args, _init_setup_model=False, **kwargs)  # type: ignore[call-arg]
         # SB3's load builds the learner without its arguments, then restores the saved attributes.
         self.layout = layout  # type: ignore[assignment]

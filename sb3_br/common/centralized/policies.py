@@ -9,10 +9,8 @@ import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.policies import ContinuousCritic
 from stable_baselines3.common.torch_layers import FlattenExtractor
-from stable_baselines3.common.type_aliases import Schedule
 
 from sb3_br.common.layout import AgentLayout
-from sb3_br.common.utils import DEFAULT_NET_ARCH
 
 
 class CentralizedCriticMixin:
@@ -20,20 +18,14 @@ class CentralizedCriticMixin:
     space, the critic (and its target) read ``[s_0, …, s_{N-1}, a_0, …, a_{N-1}]``.
 
     Extra keyword argument (the learner fills it in): ``layout``, the agent's place in the team
-    with every agent's flat observation size (``obs_dims``). ``net_arch`` defaults to (64, 64)
-    (Table A3), ``n_critics`` to :attr:`default_n_critics`.
+    with every agent's flat observation size (``obs_dims``).
     """
 
-    default_n_critics: int = 2
     critic_kwargs: dict[str, Any]
     device: th.device
 
     def __init__(
         self,
-        observation_space: spaces.Space,
-        action_space: spaces.Box,
-        lr_schedule: Schedule,
-        net_arch: list[int] | dict[str, list[int]] | None = None,
         *args: Any,
         layout: AgentLayout | None = None,
         **kwargs: Any,
@@ -46,9 +38,7 @@ class CentralizedCriticMixin:
         if kwargs.get("share_features_extractor"):
             raise ValueError("The critic reads every agent's observation, the actor only its own: they cannot share features.")
         self.layout = layout
-        kwargs.setdefault("n_critics", self.default_n_critics)
-        net_arch = list(DEFAULT_NET_ARCH) if net_arch is None else net_arch
-        super().__init__(observation_space, action_space, lr_schedule, net_arch, *args, **kwargs)  # type: ignore[call-arg]
+        super().__init__(*args, **kwargs)  # type: ignore[call-arg]
 
     @property
     def joint_observation_space(self) -> spaces.Box:
