@@ -169,3 +169,25 @@ def test_band_is_a_70_percent_t_interval_of_the_mean():
 
 def test_env_keys_are_the_world_settings():
     assert list(env_parameters()) == list(WORLD_KEYS)
+
+
+def test_kwargs_strings_are_evaluated_once(monkeypatch):
+    import sb3_br.zoo.config as config_module
+    import sb3_br.zoo.schema as schema_module
+    from sb3_br.zoo.exp_manager import with_hyperparams
+
+    calls = []
+
+    def counting(text, where):
+        calls.append(text)
+        return eval_kwargs(text, where)
+
+    monkeypatch.setattr(config_module, "eval_kwargs", counting)
+    monkeypatch.setattr(schema_module, "eval_kwargs", counting)
+    cfg = load_run_config("br_td3", "CooperativeCollection-v0", hyperparams={"policy_kwargs": "dict(net_arch=[8])"})
+    for _ in range(2):
+        assert cfg.model_kwargs([2, 2, 2], ["agent_0", "agent_1", "agent_2"])[1]["policy_kwargs"] == {"net_arch": [8]}
+    assert calls == ["dict(net_arch=[8])"] and cfg.hyperparams["policy_kwargs"] == "dict(net_arch=[8])"
+    trial = with_hyperparams(cfg, {"policy_kwargs": "dict(net_arch=[4])"})  # a tuning trial: its own string
+    assert trial.model_kwargs([2, 2, 2], ["agent_0", "agent_1", "agent_2"])[1]["policy_kwargs"] == {"net_arch": [4]}
+    assert calls == ["dict(net_arch=[8])", "dict(net_arch=[4])"]

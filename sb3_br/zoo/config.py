@@ -19,7 +19,7 @@ import copy
 import importlib.resources
 import os
 import pathlib
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -28,7 +28,15 @@ import yaml
 import envs
 from sb3_br.algos import ALGOS
 from sb3_br.common.team import TeamAlgorithm
-from sb3_br.zoo.schema import ZOO_KEYS, describe, eval_kwargs, plain, validate_env_kwargs, validate_hyperparams
+from sb3_br.zoo.schema import (
+    KWARGS_KEYS,
+    ZOO_KEYS,
+    describe,
+    eval_kwargs,
+    plain,
+    validate_env_kwargs,
+    validate_hyperparams,
+)
 from sb3_br.zoo.utils import ZooError, first_line
 
 if TYPE_CHECKING:
@@ -63,6 +71,10 @@ class RunConfig:
     :param env_id: the registered env id it builds
     :param config_file: the YAML file read
     :param hyperparams: the effective entry (file, then ``-params``, env kwargs merged)
+
+    ``policy_kwargs`` and ``replay_buffer_kwargs`` strings (``"dict(net_arch=[64, 64])"``) are
+    evaluated once, here (:func:`~sb3_br.zoo.schema.eval_kwargs`); :attr:`hyperparams` keeps the
+    strings, as ``config.yml`` saves them.
     """
 
     algo: str
@@ -70,6 +82,15 @@ class RunConfig:
     env_id: str
     config_file: pathlib.Path | Traversable
     hyperparams: dict[str, Any]
+    kwargs_values: dict[str, dict[str, Any]] = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        where = f"{self.config_file} [{self.env_key}]"
+        self.kwargs_values = {
+            key: eval_kwargs(text, f"{where}: {key!r}")
+            for key in KWARGS_KEYS
+            if isinstance(text := self.hyperparams.get(key), str)
+        }
 
     @property
     def algo_class(self) -> type[TeamAlgorithm]:
@@ -106,9 +127,7 @@ class RunConfig:
             kwargs["learning_rate"] = _LinearSchedule(initial)
         if isinstance(kwargs.get("train_freq"), list):
             kwargs["train_freq"] = tuple(kwargs["train_freq"])
-        for key in ("policy_kwargs", "replay_buffer_kwargs"):
-            if isinstance(kwargs.get(key), str):
-                kwargs[key] = eval_kwargs(kwargs[key], key)
+        kwargs.update(copy.deepcopy(self.kwargs_values))
         noise_type = self.hyperparams.get("noise_type")
         if noise_type is not None:
             std = float(self.hyperparams["noise_std"])

@@ -134,6 +134,10 @@ _ALGO_TYPES: dict[str, Check] = {
     "stats_window_size": _pos_int,
 }
 
+# Keyword arguments a config may give as a string such as "dict(net_arch=[64, 64])", evaluated once
+# by the run's RunConfig (eval_kwargs).
+KWARGS_KEYS = ("policy_kwargs", "replay_buffer_kwargs")
+
 # Set on the command line, never in a config (the team takes them itself).
 RESERVED = {
     "seed": "--seed",
@@ -226,8 +230,6 @@ def validate_hyperparams(hyperparams: dict[str, Any], algo_cls: type[TeamAlgorit
         expected = checks[key](value)
         if expected is not None:
             raise ZooError(f"{where}: {key!r} must be {expected}, got {describe(value)}")
-        if key in ("policy_kwargs", "replay_buffer_kwargs") and isinstance(value, str):
-            eval_kwargs(value, f"{where}: {key!r}")
         if key in ("env_kwargs", "eval_env_kwargs"):
             validate_env_kwargs(value, f"{where}: {key}")
     if hyperparams.get("noise_type") is not None and "noise_std" not in hyperparams:
