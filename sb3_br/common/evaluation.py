@@ -11,7 +11,10 @@ from sb3_br.common.vec_env import as_team_env
 
 
 class TeamPolicy(Protocol):
-    """Anything with a team ``predict``: dict of observations -> (dict of actions in env bounds, state)."""
+    """What :func:`evaluate_team` plays: dict of observations -> dict of actions in [-1, 1]
+    (``predict_normalized``), beside SB3's ``predict`` in the env's own bounds."""
+
+    def predict_normalized(self, observation: dict[str, np.ndarray], deterministic: bool = False) -> dict[str, np.ndarray]: ...
 
     def predict(
         self, observation: dict[str, np.ndarray], state: Any = None, episode_start: Any = None,
@@ -27,9 +30,9 @@ class RandomTeam:
     """
 
     def __init__(self, env: Any, seed: int | None = None) -> None:
-        team_env = as_team_env(env)
-        self.agent_names = list(team_env.agents)
-        self.env_action_spaces = dict(team_env.env_action_spaces)
+        self.team_env = as_team_env(env)
+        self.agent_names = list(self.team_env.agents)
+        self.env_action_spaces = dict(self.team_env.env_action_spaces)
         self.rng = np.random.default_rng(seed)
 
     def predict(
@@ -44,6 +47,11 @@ class RandomTeam:
             batch = obs.shape[:-1]
             actions[name] = self.rng.uniform(space.low, space.high, size=(*batch, *space.shape)).astype(space.dtype)
         return actions, None
+
+    def predict_normalized(self, observation: dict[str, np.ndarray], deterministic: bool = False) -> dict[str, np.ndarray]:
+        """The same draws as :meth:`predict`, mapped to [-1, 1] (uniform in the env's bounds either way)."""
+        actions, _ = self.predict(observation)
+        return {name: np.clip(self.team_env.scale_action(name, a), -1.0, 1.0) for name, a in actions.items()}
 
 
 @dataclass
@@ -109,11 +117,8 @@ def evaluate_team(
     rewards, lengths, successes = [], [], []
     obs = team_env.reset(seed=seed)
     while (counts < targets).any():
-        normalized_actions = {}
-        actions, _ = model.predict(obs, deterministic=deterministic)
-        for name in team_env.agents:
-            normalized_actions[name] = np.clip(team_env.scale_action(name, actions[name]), -1.0, 1.0)
-        step = team_env.step(normalized_actions)
+        # Normalized actions straight to the env, which maps them to its bounds once.
+        step = team_env.step(model.predict_normalized(obs, deterministic=deterministic))
         ep_rewards += step.joint_reward
         ep_lengths += 1
         for b in np.flatnonzero(step.dones):

@@ -265,17 +265,12 @@ class TeamAlgorithm:
             action = np.clip(action + _draw_noise(learner.action_noise, rng), -1.0, 1.0)
         return action
 
-    def predict(
-        self,
-        observation: dict[str, np.ndarray],
-        state: Any = None,
-        episode_start: np.ndarray | None = None,
-        deterministic: bool = False,
-    ) -> tuple[dict[str, np.ndarray], None]:
-        """Actions of every agent, each from its own observation only, in the env's own bounds.
+    def predict_normalized(self, observation: dict[str, np.ndarray], deterministic: bool = False) -> dict[str, np.ndarray]:
+        """Actions of every agent, each from its own observation only, in the normalized box [-1, 1]:
+        what a :class:`~sb3_br.common.vec_env.MultiAgentVecEnv` steps with (evaluation calls this).
 
         :param observation: agent -> observation (``(obs_dim,)`` or a batch ``(B, obs_dim)``)
-        :return: (agent -> action, None), mirroring SB3's ``(action, state)``
+        :return: agent -> action, shaped like the observation's batch
         """
         if not isinstance(observation, dict):
             raise ValueError(f"observation must be a dict agent -> array with keys {self.agent_names}.")
@@ -294,7 +289,23 @@ class TeamAlgorithm:
             # The policy directly, in eval mode (set after every training round), as in _sample_action.
             with learner.team_rng.scope(numpy=False), th.no_grad():
                 act = learner.policy._predict(th.as_tensor(batch, device=learner.device), deterministic=deterministic)
-            act = act.cpu().numpy().reshape(*obs.shape[: obs.ndim - len(expected)], *self.action_spaces[name].shape)
+            actions[name] = act.cpu().numpy().reshape(*obs.shape[: obs.ndim - len(expected)], *self.action_spaces[name].shape)
+        return actions
+
+    def predict(
+        self,
+        observation: dict[str, np.ndarray],
+        state: Any = None,
+        episode_start: np.ndarray | None = None,
+        deterministic: bool = False,
+    ) -> tuple[dict[str, np.ndarray], None]:
+        """Actions of every agent, each from its own observation only, in the env's own bounds.
+
+        :param observation: agent -> observation (``(obs_dim,)`` or a batch ``(B, obs_dim)``)
+        :return: (agent -> action, None), mirroring SB3's ``(action, state)``
+        """
+        actions = {}
+        for name, act in self.predict_normalized(observation, deterministic).items():
             space = self.env_action_spaces[name]
             actions[name] = (space.low + (act + 1.0) * (space.high - space.low) / 2.0).astype(space.dtype)
         return actions, None
