@@ -9,7 +9,8 @@ from stable_baselines3.common.noise import NormalActionNoise
 from team_helpers import TINY, make_env
 
 from sb3_br.algos import ALGOS
-from sb3_br.common.utils import DEFAULT_NET_ARCH, GaussianNoise, with_defaults
+from sb3_br.common.noise import GaussianNoise
+from sb3_br.common.utils import DEFAULT_NET_ARCH, with_defaults
 
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
 

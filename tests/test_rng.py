@@ -6,8 +6,8 @@ import numpy as np
 import torch as th
 from stable_baselines3.common.noise import NormalActionNoise, OrnsteinUhlenbeckActionNoise, VectorizedActionNoise
 
+from sb3_br.common.noise import draw_noise as _draw_noise
 from sb3_br.common.rng import AgentRNG
-from sb3_br.common.team import _draw_noise
 
 
 def test_stream_leaves_global_generators_untouched():

@@ -17,7 +17,7 @@ import numpy as np
 import torch as th
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList, ConvertCallback, ProgressBarCallback
 from stable_baselines3.common.logger import Logger
-from stable_baselines3.common.noise import ActionNoise, NormalActionNoise, VectorizedActionNoise
+from stable_baselines3.common.noise import ActionNoise, VectorizedActionNoise
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.type_aliases import MaybeCallback, TrainFrequencyUnit
 from stable_baselines3.common.utils import configure_logger
@@ -25,6 +25,7 @@ from stable_baselines3.common.utils import configure_logger
 from sb3_br.common import save_load
 from sb3_br.common.agent_view import AgentSpaceEnv, PrefixedLogger, store_own_transition
 from sb3_br.common.layout import AgentLayout
+from sb3_br.common.noise import draw_noise, noise_per_world
 from sb3_br.common.rng import AgentRNG
 from sb3_br.common.utils import with_defaults
 from sb3_br.common.vec_env import MultiAgentVecEnv, TeamStep, as_team_env
@@ -33,33 +34,6 @@ from sb3_br.common.vec_env import MultiAgentVecEnv, TeamStep, as_team_env
 _TEAM_KWARGS = ("seed", "verbose", "tensorboard_log", "device")
 # Team attributes that are rebuilt on load, not saved: the env, the learners (saved one by one), the logger.
 _NOT_SAVED = ("env", "agents", "_logger", "_last_obs", "ep_info_buffer")
-
-
-def _noise_for(noise: ActionNoise | None, n_envs: int) -> ActionNoise | None:
-    """One independent noise process per world (a loaded model may have run another number)."""
-    if isinstance(noise, VectorizedActionNoise):
-        if noise.n_envs == n_envs:
-            return noise
-        noise = noise.base_noise
-    if noise is None or n_envs == 1:
-        return noise
-    return VectorizedActionNoise(noise, n_envs)
-
-
-def _draw_noise(noise: ActionNoise, rng: AgentRNG) -> np.ndarray:
-    """One draw of SB3 action noise from the agent's numpy stream.
-
-    SB3's Gaussian noise draws ``np.random.normal(mu, sigma)``; drawing the same from the
-    agent's ``RandomState`` gives the same numbers without swapping the global state (0.2 ms per
-    agent per step). Other noise processes run as written, inside the swapped stream.
-    """
-    normal = rng.np_random.normal
-    if type(noise) is NormalActionNoise:
-        return normal(noise._mu, noise._sigma).astype(noise._dtype)
-    if isinstance(noise, VectorizedActionNoise) and all(type(n) is NormalActionNoise for n in noise.noises):
-        return np.stack([normal(n._mu, n._sigma).astype(n._dtype) for n in noise.noises])
-    with rng:
-        return noise()
 
 
 class TeamAlgorithm:
@@ -262,7 +236,7 @@ class TeamAlgorithm:
             action = learner.policy._predict(th.as_tensor(obs, device=learner.device), deterministic=False)
         action = action.cpu().numpy().astype(np.float32).reshape(len(obs), dim)
         if learner.action_noise is not None:
-            action = np.clip(action + _draw_noise(learner.action_noise, rng), -1.0, 1.0)
+            action = np.clip(action + draw_noise(learner.action_noise, rng), -1.0, 1.0)
         return action
 
     def predict_normalized(self, observation: dict[str, np.ndarray], deterministic: bool = False) -> dict[str, np.ndarray]:
@@ -351,7 +325,7 @@ class TeamAlgorithm:
         for learner in self.agents.values():
             learner.num_timesteps = self.num_timesteps
             learner._total_timesteps = total_timesteps
-            learner.action_noise = _noise_for(learner.action_noise, self.n_envs)
+            learner.action_noise = noise_per_world(learner.action_noise, self.n_envs)
         self._eval_mode()
         return total_timesteps, self._init_callback(callback, progress_bar)
 

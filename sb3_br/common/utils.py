@@ -7,30 +7,13 @@ import os
 import pathlib
 import tempfile
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
 from typing import IO, Any
 
-import numpy as np
 from gymnasium import spaces
-from stable_baselines3.common.noise import NormalActionNoise
+
+from sb3_br.common.noise import GaussianNoise
 
 DEFAULT_NET_ARCH = [64, 64]  # Table A3: (64, 64) hidden layers for every network
-
-
-@dataclass(frozen=True)
-class GaussianNoise:
-    """A default ``action_noise``: ``N(0, std²)`` on each dimension of the learner's own
-    normalized action, built once the action's size is known (:func:`with_defaults`).
-
-    :param std: standard deviation on the normalized action
-    """
-
-    std: float
-
-    def build(self, action_space: spaces.Box) -> NormalActionNoise:
-        """The noise process for ``action_space``."""
-        dim = int(np.prod(action_space.shape))
-        return NormalActionNoise(np.zeros(dim), self.std * np.ones(dim))
 
 
 def with_defaults(

@@ -12,7 +12,8 @@ from torch import nn
 from torch.nn import functional as F
 
 from sb3_br.common.centralized.learner import CentralizedBatch, CentralizedLearnerMixin, CentralizedTeam
-from sb3_br.common.utils import DEFAULT_NET_ARCH, GaussianNoise
+from sb3_br.common.noise import GaussianNoise
+from sb3_br.common.utils import DEFAULT_NET_ARCH
 from sb3_br.maddpg.policies import MADDPGPolicy
 
 DEFAULT_NOISE_STD = 0.1  # exploration N(0, 0.1²) on each normalized action dimension (Gaussian exploration, §5)

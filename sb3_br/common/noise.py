@@ -1,0 +1,55 @@
+"""Exploration noise of a team's learners: an algorithm's default, one process per world, each
+agent's draws from its own random stream."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from gymnasium import spaces
+from stable_baselines3.common.noise import ActionNoise, NormalActionNoise, VectorizedActionNoise
+
+from sb3_br.common.rng import AgentRNG
+
+
+@dataclass(frozen=True)
+class GaussianNoise:
+    """A default ``action_noise``: ``N(0, std²)`` on each dimension of the learner's own
+    normalized action, built once the action's size is known (:func:`with_defaults`).
+
+    :param std: standard deviation on the normalized action
+    """
+
+    std: float
+
+    def build(self, action_space: spaces.Box) -> NormalActionNoise:
+        """The noise process for ``action_space``."""
+        dim = int(np.prod(action_space.shape))
+        return NormalActionNoise(np.zeros(dim), self.std * np.ones(dim))
+
+
+def noise_per_world(noise: ActionNoise | None, n_envs: int) -> ActionNoise | None:
+    """One independent noise process per world (a loaded model may have run another number)."""
+    if isinstance(noise, VectorizedActionNoise):
+        if noise.n_envs == n_envs:
+            return noise
+        noise = noise.base_noise
+    if noise is None or n_envs == 1:
+        return noise
+    return VectorizedActionNoise(noise, n_envs)
+
+
+def draw_noise(noise: ActionNoise, rng: AgentRNG) -> np.ndarray:
+    """One draw of SB3 action noise from the agent's numpy stream.
+
+    SB3's Gaussian noise draws ``np.random.normal(mu, sigma)``; drawing the same from the
+    agent's ``RandomState`` gives the same numbers without swapping the global state (0.2 ms per
+    agent per step). Other noise processes run as written, inside the swapped stream.
+    """
+    normal = rng.np_random.normal
+    if type(noise) is NormalActionNoise:
+        return normal(noise._mu, noise._sigma).astype(noise._dtype)
+    if isinstance(noise, VectorizedActionNoise) and all(type(n) is NormalActionNoise for n in noise.noises):
+        return np.stack([normal(n._mu, n._sigma).astype(n._dtype) for n in noise.noises])
+    with rng:
+        return noise()
