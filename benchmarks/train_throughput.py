@@ -6,7 +6,7 @@ Prints, in one run (medians of a few repeats):
   beside SB3 TD3 collecting on a single-agent env of the same sizes (obs 14, action 2);
 * gradient steps/s of one br-TD3 and one br-SAC agent at batch 1,024, (64, 64) networks,
   beside SB3 TD3 and SAC with the same sizes;
-* the wall time this implies for one run of the paper's protocol (SPEC §5): 1,000,000 joint
+* the wall time this implies for one run of the paper's protocol (Tables A1-A3): 1,000,000 joint
   steps, 5,000 gradient steps per agent for 3 agents, 500 greedy evaluation episodes of 100 steps.
 
 Usage: ``python benchmarks/train_throughput.py [--repeats 3]``

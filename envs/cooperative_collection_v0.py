@@ -1,7 +1,7 @@
 """
 # Cooperative collection
 
-The paper's benchmark (Gabler & Wollherr 2024, Appendix 1, Eq. 30; SPEC §4).
+The paper's benchmark (Gabler & Wollherr 2024, Appendix 1, Eq. 30).
 
 | Import               | `from envs import cooperative_collection_v0`          |
 |----------------------|-------------------------------------------------------|

@@ -2,7 +2,7 @@
 # Cooperative navigation (this project's sparse variant)
 
 The paper names cooperative navigation (Appendix 1) but gives no reward for it. This is the
-project's own variant (SPEC §4): MPE's `simple_spread` task with the sparse reward and the world of
+project's own variant: MPE's `simple_spread` task with the sparse reward and the world of
 cooperative collection. It is not the paper's and not MPE's reward.
 
 | Import               | `from envs import cooperative_navigation_v0`          |

@@ -1,4 +1,4 @@
-"""Batched numpy core of the particle worlds (SPEC §4; paper Appendix 1, Eqs. 28-30, Table A2).
+"""Batched numpy core of the particle worlds (paper Appendix 1, Eqs. 28-30, Table A2).
 
 One :class:`ParticleWorld` simulates ``B`` independent worlds of ``N`` point masses at once. Every
 array carries the world index first, so one step is a fixed number of numpy operations whatever
@@ -67,7 +67,7 @@ def _real(name: str, value: Any, *, low: float, inclusive: bool, high: float = n
 
 @dataclass(frozen=True, eq=False)
 class WorldConfig:
-    """Validated constants of a particle world; defaults are the paper's (Table A2, SPEC §4).
+    """Validated constants of a particle world; defaults are the paper's (Table A2, Appendix 1).
 
     Every field is also a keyword argument of the envs. Construction raises ``ValueError`` naming
     the offending field and the accepted range.

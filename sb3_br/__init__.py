@@ -1,7 +1,7 @@
 """sb3-br: decentralized best-response actor-critic in the Stable-Baselines3 style.
 
-``BRTD3`` and ``BRSAC`` are teams of per-agent SB3 learners (br-AC, SPEC §2); ``MADDPG`` and
-``MASAC`` the centralized-critic baselines, ``ITD3`` and ``ISAC`` independent SB3 learners (SPEC §3).
+``BRTD3`` and ``BRSAC`` are teams of per-agent SB3 learners (br-AC, Eqs. 13-18); ``MADDPG`` and
+``MASAC`` the centralized-critic baselines, ``ITD3`` and ``ISAC`` independent SB3 learners (``docs/algorithms.md``).
 """
 
 from sb3_br.br_sac import BRSAC

@@ -1,6 +1,6 @@
 """The easy configuration shared by the demo and the learning tests.
 
-The paper's protocol (SPEC §5: three agents, ζ = 0.02 m, 5 gradient steps per 1,000 transitions)
+The paper's protocol (Tables A1-A3: three agents, ζ = 0.02 m, 5 gradient steps per 1,000 transitions)
 shows little learning at small budgets. This one learns in a minute or two on 2 cores: two
 agents, a static goal layout given explicitly (so training and evaluation worlds share it), a
 goal radius of 0.15 m, a 1 m arena, 50-step episodes, and half a gradient step per transition.

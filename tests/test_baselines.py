@@ -1,4 +1,4 @@
-"""The baselines of SPEC §3 behind the team API: MADDPG, MASAC (centralized critics), ITD3, ISAC."""
+"""The baselines (docs/algorithms.md) behind the team API: MADDPG, MASAC (centralized critics), ITD3, ISAC."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""The maths of one br-AC gradient step (SPEC §2), checked on hand-made numbers."""
+"""The maths of one br-AC gradient step (Eqs. 14-18, docs/algorithms.md), checked on hand-made numbers."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""The single particle-world envs: PettingZoo API, and SPEC §4 checked against hand-computed numbers."""
+"""The single particle-world envs: PettingZoo API, and Appendix 1 (Eqs. 28-30) checked against hand-computed numbers."""
 
 from __future__ import annotations
 

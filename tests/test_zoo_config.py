@@ -1,4 +1,4 @@
-"""The zoo's configs and their plumbing: the shipped YAML files hold the paper's protocol (SPEC §5),
+"""The zoo's configs and their plumbing: the shipped YAML files hold the paper's protocol (Tables A1-A3),
 ``key:value`` parsing, kwargs strings that cannot run code, model kwargs, and Figure 3's smoothing."""
 
 from __future__ import annotations

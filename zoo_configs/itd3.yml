@@ -1,4 +1,4 @@
-# ITD3 (independent SB3 TD3 per agent, SPEC §3) on the paper's protocol (Gabler & Wollherr 2024, Tables A1-A3; SPEC §5), rl-zoo format.
+# ITD3 (independent SB3 TD3 per agent, docs/algorithms.md) on the paper's protocol (Gabler & Wollherr 2024, Tables A1-A3), rl-zoo format.
 #
 # Top keys are env ids; `default` serves any env id without its own entry. A key that is not a
 # registered env id is a config *variant* and names the env it builds with `env_id`: the paper's

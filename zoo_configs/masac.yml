@@ -1,4 +1,4 @@
-# MASAC (centralized critics, SPEC §3) on the paper's protocol (Gabler & Wollherr 2024, Tables A1-A3; SPEC §5), rl-zoo format.
+# MASAC (centralized critics, docs/algorithms.md) on the paper's protocol (Gabler & Wollherr 2024, Tables A1-A3), rl-zoo format.
 #
 # Top keys are env ids; `default` serves any env id without its own entry. A key that is not a
 # registered env id is a config *variant* and names the env it builds with `env_id`: the paper's
@@ -34,7 +34,7 @@ CooperativeCollection-v0: &protocol
   tau: 0.01
   learning_rate: 0.01
   policy_kwargs: "dict(net_arch=[64, 64])"
-  # Entropy coefficient learned from alpha0 = 0.2 (SPEC §2 step 7).
+  # Entropy coefficient learned from alpha0 = 0.2, as br-SAC (step 7 of the br-AC update, docs/algorithms.md).
   ent_coef: auto_0.2
 
 CooperativeCollectionStatic-v0:

@@ -1,4 +1,4 @@
-"""br-SAC: best-response actor-critic on top of SB3's SAC (SPEC §2, Eqs. 13-18)."""
+"""br-SAC: best-response actor-critic on top of SB3's SAC (Eqs. 13-18; the update in ``docs/algorithms.md``)."""
 
 from __future__ import annotations
 
@@ -20,7 +20,7 @@ class BRSACLearner(BRLearnerMixin, SAC):
     """One agent's br-SAC learner: an SB3 ``SAC`` whose policy adds the native cost critic and
     the best-response networks, and whose buffer ``D_i`` holds ``(s_i, a, r, done, timeout, s_i')``.
 
-    The entropy coefficient is learned from α0 = 0.2 (``ent_coef="auto_0.2"``, SPEC §2 step 7)
+    The entropy coefficient is learned from α0 = 0.2 (``ent_coef="auto_0.2"``, step 7 in ``docs/algorithms.md``)
     with target entropy ``-d``. Extra parameters: see
     :class:`~sb3_br.common.br.learner.BRLearnerMixin`; the others are SAC's.
     """
@@ -43,7 +43,7 @@ class BRSACLearner(BRLearnerMixin, SAC):
 
     @th.no_grad()
     def compute_targets(self, data: ReplayBufferSamples, ent_coef: th.Tensor) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
-        """SPEC §2 steps 2-5: targets ``(y_int, y_nat)`` of the task and native critics and the cost ``ĉ_i``, (batch, 1) each."""
+        """Steps 2-5 of the br-AC update (``docs/algorithms.md``): targets ``(y_int, y_nat)`` of the task and native critics and the cost ``ĉ_i``, (batch, 1) each."""
         policy = self.policy
         i = self.layout.agent_index
         cost = cost_estimate(data.rewards, i, self.cost_estimate)  # 2. Eq. 14 (GetCost)
@@ -62,7 +62,7 @@ class BRSACLearner(BRLearnerMixin, SAC):
         return y_int, y_nat, cost
 
     def train(self, gradient_steps: int, batch_size: int = 64) -> None:
-        """br-SAC update, SPEC §2 steps 1-7, ``gradient_steps`` times."""
+        """br-SAC update, steps 1-7 of ``docs/algorithms.md`` (Eqs. 14-18), ``gradient_steps`` times."""
         policy = self.policy
         self.policy.set_training_mode(True)
         optimizers = [self.actor.optimizer, self.critic.optimizer, self.native_critic.optimizer, self.br.optimizer]

@@ -1,4 +1,4 @@
-"""br-TD3: best-response actor-critic on top of SB3's TD3 (SPEC §2, Eqs. 13-18)."""
+"""br-TD3: best-response actor-critic on top of SB3's TD3 (Eqs. 13-18; the update in ``docs/algorithms.md``)."""
 
 from __future__ import annotations
 
@@ -29,7 +29,7 @@ class BRTD3Learner(BRLearnerMixin, TD3):
 
     @th.no_grad()
     def compute_targets(self, data: ReplayBufferSamples) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
-        """SPEC §2 steps 2-5: targets ``(y_int, y_nat)`` of the task and native critics and the cost ``ĉ_i``, (batch, 1) each."""
+        """Steps 2-5 of the br-AC update (``docs/algorithms.md``): targets ``(y_int, y_nat)`` of the task and native critics and the cost ``ĉ_i``, (batch, 1) each."""
         policy = self.policy
         i = self.layout.agent_index
         cost = cost_estimate(data.rewards, i, self.cost_estimate)  # 2. Eq. 14 (GetCost)
@@ -49,7 +49,7 @@ class BRTD3Learner(BRLearnerMixin, TD3):
         return y_int, y_nat, cost
 
     def train(self, gradient_steps: int, batch_size: int = 100) -> None:
-        """br-TD3 update, SPEC §2 steps 1-6, ``gradient_steps`` times."""
+        """br-TD3 update, steps 1-6 of ``docs/algorithms.md`` (Eqs. 14-18), ``gradient_steps`` times."""
         policy = self.policy
         self.policy.set_training_mode(True)
         self._update_learning_rate(

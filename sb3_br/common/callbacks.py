@@ -2,7 +2,7 @@
 
 :class:`TeamEvalCallback` plays greedy episodes on a separate env every ``eval_freq`` calls or
 every ``eval_every_episodes`` exploration episodes (the paper's protocol: one greedy 100-step
-episode after every 10th exploration episode, SPEC §5), logs per-agent results, counts the
+episode after every 10th exploration episode, Table A1), logs per-agent results, counts the
 successful evaluation episodes (``d_ev``) next to the team's successful exploration episodes
 (``d_ex``), writes ``evaluations.npz`` and keeps ``best_model.zip``.
 """

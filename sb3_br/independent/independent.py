@@ -1,4 +1,4 @@
-"""ITD3 and ISAC (SPEC §3, beyond the paper): plain SB3 TD3 / SAC per agent, nothing shared.
+"""ITD3 and ISAC (beyond the paper, ``docs/algorithms.md``): plain SB3 TD3 / SAC per agent, nothing shared.
 
 Each agent is an unmodified SB3 learner: its buffer holds ``(s_i, a_i, r_i, done, s_i')`` (the
 team stores it with :func:`~sb3_br.common.agent_view.store_own_transition`) and its ``train()`` is

@@ -1,4 +1,5 @@
-"""MADDPG (Lowe et al., 2017; SPEC §3) on top of SB3's TD3: centralized critics, decentralized actors."""
+"""MADDPG (Lowe et al., 2017; a baseline of the paper's §5, ``docs/algorithms.md``) on top of SB3's TD3:
+centralized critics, decentralized actors."""
 
 from __future__ import annotations
 

@@ -1,4 +1,5 @@
-"""MASAC (SPEC §3) on top of SB3's SAC: centralized twin critics, decentralized SAC actors."""
+"""MASAC (a baseline of the paper's §5, ``docs/algorithms.md``) on top of SB3's SAC: centralized twin
+critics, decentralized SAC actors."""
 
 from __future__ import annotations
 

@@ -5,7 +5,7 @@ and ``noise_std`` rather than a noise object, ``policy_kwargs`` as a string): a 
 the same validation and preprocessing as a YAML entry, and the best trial is written back as a
 YAML entry that ``-conf`` reads as it is.
 
-Ranges are centred on the paper's protocol (SPEC §5: lr 0.01, tau 0.01, gamma 0.95, batch 1024,
+Ranges are centred on the paper's protocol (Tables A1 and A3: lr 0.01, tau 0.01, gamma 0.95, batch 1024,
 (64, 64)), since its low update-to-data ratio makes larger steps more useful than in rl-zoo's
 single-agent defaults.
 """

@@ -1,6 +1,6 @@
 """Learning curves from ``evaluations.npz``: ``sb3-br plot`` and the reproduction's Figure 3.
 
-Figure 3 (SPEC §5): the mean team reward of each evaluation (mean over agents and evaluation
+The paper's Figure 3: the mean team reward of each evaluation (mean over agents and evaluation
 episodes) against the evaluation index, each run smoothed with a Savitzky-Golay filter (window 31,
 order 3; shrunk to the largest odd window the run allows, which the figure then states), the mean
 over seeds as the line and a 70% confidence interval of that mean (Student t over seeds) as the band.

@@ -59,7 +59,7 @@ COLUMNS = {
 }
 TABLE1_COLUMNS = ["maddpg", "masac", "br_td3-d", "br_td3-n", "br_sac-d", "br_sac-n"]
 
-# Table 1 of the paper (SPEC §5): r(2) mean ± std, d_ev, d_ex, each over 8 runs.
+# Table 1 of the paper: r(2) mean ± std, d_ev, d_ex, each over 8 runs.
 PAPER_TABLE1: dict[str, dict[str, tuple[tuple[float, float], int, int]]] = {
     "random": {
         "MADDPG": ((-2.94, 0.40), 3, 86), "MASAC": ((-2.96, 0.23), 0, 62),

@@ -15,7 +15,7 @@ from sb3_br.common.layout import AgentLayout
 
 
 class JointReplayBuffer(ReplayBuffer):
-    """Agent i's buffer ``D_i`` of ``(s_i, a, r, done, timeout, s_i')`` (SPEC §1).
+    """Agent i's buffer ``D_i`` of ``(s_i, a, r, done, timeout, s_i')`` (the paper's §4).
 
     ``actions`` hold the joint action (normalized, agent order, width ``layout.joint_dim``) and
     ``rewards`` the joint reward (width N). Samples come back as SB3's ``ReplayBufferSamples``

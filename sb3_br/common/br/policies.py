@@ -1,5 +1,5 @@
 """What br-TD3 and br-SAC policies add to SB3's: the joint task critic, the native cost critic,
-the best-response networks (SPEC §2, Eqs. 15-18), and the bookkeeping of the agent layout.
+the best-response networks (Eqs. 15-18; ``docs/algorithms.md``), on the agent's layout.
 """
 
 from __future__ import annotations

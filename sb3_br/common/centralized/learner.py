@@ -1,4 +1,4 @@
-"""Centralized training, decentralized execution (MADDPG, MASAC; SPEC §3): the one seam where an
+"""Centralized training, decentralized execution (MADDPG, MASAC; ``docs/algorithms.md``): the one seam where an
 agent's training reads the other agents' data.
 
 Everything that crosses from one agent to another goes through :class:`CentralizedBatch`, which is
