@@ -65,7 +65,7 @@ def exported(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFa
     model = ALGOS[algo]("MlpPolicy", make_env(env_kind), seed=0, **TINY)
     model.learn(300)
     folder = tmp_path_factory.mktemp(f"export_{algo}_{env_kind}")
-    paths = export_team(model, folder)
+    paths = model.export(folder)  # the public method, which calls export_team
     return {"model": model, "folder": folder, "paths": paths, "obs": observation_batch(model), "env_kind": env_kind}
 
 

@@ -482,6 +482,16 @@ class TeamAlgorithm:
         log.dump(step=self.num_timesteps)
 
     # ------------------------------------------------------------------ persistence
+    def export(self, folder: Any, opset: int | None = None) -> dict[str, Any]:
+        """Write each agent's actor alone as ``{folder}/{agent}.onnx`` with ``{agent}.json`` (per-robot deployment).
+
+        :return: agent -> path of its ``.onnx`` file (see :func:`sb3_br.common.export.export_team`)
+        """
+        # Imported here: torch.onnx and the export module are only needed by those who deploy.
+        from sb3_br.common.export import DEFAULT_OPSET, export_team
+
+        return export_team(self, folder, DEFAULT_OPSET if opset is None else opset)
+
     def save(self, path: Any) -> None:
         """Write every agent (and the team's layout) to one zip file, atomically."""
         state = {k: v for k, v in self.__dict__.items() if k not in _NOT_SAVED}
