@@ -32,6 +32,7 @@ One step, in this order (the state is float64 so that hand-computed numbers matc
 from __future__ import annotations
 
 import numbers
+from collections.abc import Sequence
 from dataclasses import dataclass, fields
 from typing import Any
 
@@ -214,12 +215,28 @@ class ParticleWorld:
         """The fixed goal layout (N, 2) when ``static_goals`` and already drawn or given, else ``None``."""
         return None if self._static_goals is None else self._static_goals.copy()
 
-    def seed(self, seed: int | None) -> None:
+    def seed(self, seed: int | Sequence[int] | None) -> None:
         """New generators: world b gets ``default_rng(seed + b)``; ``None`` draws OS entropy.
 
-        With static goals not yet fixed by a seeded call, the goal layout is drawn here, from a
-        stream of ``seed`` apart from the worlds' streams, and kept for the life of the world.
+        A sequence of ``num_worlds`` seeds gives world b ``default_rng(seed[b])``: world b then
+        replays a single world seeded ``seed[b]`` (batched evaluation plays several evaluations,
+        each with its own seed, side by side). With static goals not yet fixed by a seeded call,
+        the goal layout is drawn here, from a stream of ``seed`` (of ``seed[0]`` for a sequence)
+        apart from the worlds' streams, and kept for the life of the world.
         """
+        if isinstance(seed, (list, tuple, np.ndarray)):
+            seeds = list(seed)
+            if len(seeds) != self.num_worlds:
+                raise ValueError(f"seed: a sequence needs one seed per world ({self.num_worlds}), got {len(seeds)}")
+            for s in seeds:
+                if isinstance(s, (bool, np.bool_)) or not isinstance(s, numbers.Integral) or s < 0:
+                    raise ValueError(f"seed: every seed of a sequence must be a non-negative integer, got {s!r}")
+            self._rngs = [np.random.default_rng(int(s)) for s in seeds]
+            if self.config.static_goals and not self._static_goals_seeded:
+                key = np.random.SeedSequence(int(seeds[0]), spawn_key=(_STATIC_GOALS_KEY,))
+                self._static_goals = self._draw_goal_layout(key)
+                self._static_goals_seeded = True
+            return
         if seed is None:
             self._rngs = [np.random.default_rng(s) for s in np.random.SeedSequence().spawn(self.num_worlds)]
             if self.config.static_goals and self._static_goals is None:

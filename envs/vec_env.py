@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numbers
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -54,10 +55,14 @@ class VecParticleEnv(ParticleEnvBase):
         """``"collection"`` or ``"navigation"``."""
         return self.world.task
 
+    # Batched evaluation may reset with one seed per world (see ``reset``).
+    accepts_world_seeds = True
+
     def reset(
-        self, seed: int | None = None, options: dict[str, Any] | None = None
+        self, seed: int | Sequence[int] | None = None, options: dict[str, Any] | None = None
     ) -> tuple[dict[str, np.ndarray], dict[str, dict[str, np.ndarray]]]:
-        """Start a new episode in every world; ``seed`` seeds world b with ``seed + b``. ``options`` is ignored."""
+        """Start a new episode in every world; ``seed`` seeds world b with ``seed + b``, or with
+        ``seed[b]`` when it is a sequence of one seed per world. ``options`` is ignored."""
         if seed is not None or not self.world.seeded:
             self.world.seed(seed)
         self.world.reset_worlds()
