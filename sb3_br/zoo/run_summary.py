@@ -79,9 +79,14 @@ class RunSummary:
         data["agent_returns"] = dict(zip(data.pop("agents"), self.agent_returns))
         return {"format": SUMMARY_FORMAT, **data}
 
-    def to_json(self, path: str | os.PathLike) -> pathlib.Path:
-        """Write the summary to ``path`` atomically (sorted keys: the same summary gives the same bytes)."""
-        return write_text(path, json.dumps(self.to_dict(), indent=2, sort_keys=True) + "\n")
+    def to_json(self, path: str | os.PathLike, extra: Mapping[str, Any] | None = None) -> pathlib.Path:
+        """Write the summary to ``path`` atomically (sorted keys: the same summary gives the same bytes).
+
+        :param extra: more keys stored beside the summary's (``reproduce`` and ``study`` keep the
+            run's settings under ``settings``); :meth:`from_dict` ignores them
+        """
+        data = {**(extra or {}), **self.to_dict()}  # the summary's own keys win
+        return write_text(path, json.dumps(data, indent=2, sort_keys=True) + "\n")
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any], source: str = "summary") -> RunSummary:
@@ -172,14 +177,18 @@ def summary_from_evaluations(
 
 
 def collect_run(run_folder: str | os.PathLike, results: str | os.PathLike, setting: str,
-                label: str | None = None, seed: int | None = None, final_k: int = FINAL_K) -> pathlib.Path:
+                label: str | None = None, seed: int | None = None, final_k: int = FINAL_K,
+                settings: Mapping[str, Any] | None = None) -> pathlib.Path:
     """Summarize a finished ``reproduce``-style run folder into ``results``; returns the summary's path.
 
     Reads ``done.json`` (label, seed, final d_ev / d_ex, timesteps, wall time) and ``evaluations.npz``,
-    copies the npz beside the summary (the learning curves need it) and writes the summary.
+    copies the npz beside the summary (the learning curves need it) and writes the summary last, so
+    that an existing summary always has its npz.
 
     :param label: algorithm label; default: the one ``done.json`` records
     :param seed: default: the one ``done.json`` records
+    :param settings: the run's settings, stored in the summary under ``settings`` (what
+        ``reproduce --records`` compares before it skips a run)
     """
     run_folder = pathlib.Path(run_folder)
     done_file = run_folder / "done.json"
@@ -199,7 +208,7 @@ def collect_run(run_folder: str | os.PathLike, results: str | os.PathLike, setti
         target.parent / npz_name, label, setting, seed, final_k=final_k, d_ev=done.get("d_ev"),
         d_ex=done.get("d_ex"), wall_time_s=done.get("wall_time_s"), n_timesteps=done.get("num_timesteps"),
         evaluations_file=npz_name)
-    return summary.to_json(target)
+    return summary.to_json(target, None if settings is None else {"settings": settings})
 
 
 def load_summaries(results: str | os.PathLike) -> dict[pathlib.Path, RunSummary]:
@@ -224,9 +233,20 @@ def random_team_return(env: Any, n_episodes: int = 100, seed: int = 0) -> float:
 
 
 def write_random_baseline(results: str | os.PathLike, setting: str, team_return: float, n_episodes: int,
-                          seed: int) -> pathlib.Path:
-    """Store a setting's random-team return as ``{results}/{setting}/random.json``."""
-    record = {"setting": setting, "team_return": float(team_return), "n_episodes": int(n_episodes), "seed": int(seed)}
+                          seed: int, success_flag: bool = True,
+                          settings: Mapping[str, Any] | None = None) -> pathlib.Path:
+    """Store a setting's random-team return as ``{results}/{setting}/random.json``.
+
+    :param success_flag: whether the setting's env reports success at all (mpe2's ``simple_spread``
+        does not: its success rate is then no score, :func:`settings_without_success`)
+    :param settings: the env settings it was measured in, stored under ``settings``
+    """
+    record: dict[str, Any] = {"setting": setting, "team_return": float(team_return), "n_episodes": int(n_episodes),
+                              "seed": int(seed)}
+    if not success_flag:
+        record["success_flag"] = False
+    if settings is not None:
+        record["settings"] = settings
     return write_text(pathlib.Path(results, setting, RANDOM_FILE), json.dumps(record, indent=2, sort_keys=True) + "\n")
 
 
@@ -239,3 +259,10 @@ def load_random_baselines(results: str | os.PathLike) -> dict[str, float]:
             raise ValueError(f"{path}: missing key 'team_return'")
         baselines[record.get("setting", path.parent.name)] = float(record["team_return"])
     return baselines
+
+
+def settings_without_success(results: str | os.PathLike) -> set[str]:
+    """The settings whose ``random.json`` says their env reports no success (``success_flag: false``)."""
+    return {json.loads(p.read_text()).get("setting", p.parent.name)
+            for p in sorted(pathlib.Path(results).glob(f"*/{RANDOM_FILE}"))
+            if json.loads(p.read_text()).get("success_flag", True) is False}

@@ -14,7 +14,7 @@ import contextlib
 import dataclasses
 import os
 import pathlib
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Collection, Iterator, Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -29,6 +29,7 @@ from sb3_br.zoo.run_summary import (
     load_random_baselines,
     load_summaries,
     random_team_return,
+    settings_without_success,
     summary_from_evaluations,
     summary_path,
     write_random_baseline,
@@ -38,7 +39,8 @@ from sb3_br.zoo.utils import write_text
 __all__ = [
     "FINAL_K", "Aggregate", "RunSummary", "aggregate", "benchmark_table", "collect_run", "event_totals",
     "learning_curves_figure", "load_random_baselines", "load_summaries", "normalization_bounds", "normalized_return",
-    "performance_profile_figure", "random_team_return", "summary_from_evaluations", "summary_path",
+    "performance_profile_figure", "random_team_return", "settings_without_success", "summary_from_evaluations",
+    "summary_path",
     "write_benchmark_report", "write_random_baseline",
 ]
 
@@ -204,10 +206,14 @@ def _title(label: str) -> str:
 
 
 def benchmark_table(summaries: Sequence[RunSummary], random_returns: Mapping[str, float],
-                    reps: int = BOOTSTRAP_REPS, seed: int = BOOTSTRAP_SEED) -> str:
+                    reps: int = BOOTSTRAP_REPS, seed: int = BOOTSTRAP_SEED, no_success: Collection[str] = ()) -> str:
     """The headline table (Markdown): per algorithm, IQM [95% CI] of the final success rate and of the
     normalized return in each setting and over all settings; '—' where an algorithm has no run (or,
-    for 'all', not the same number of runs in every setting)."""
+    for 'all', not the same number of runs in every setting).
+
+    :param no_success: settings whose env reports no success: their success cells are '—' and
+        'all: success' is over the other settings
+    """
     settings = sorted({s.setting for s in summaries})
     labels = ordered_labels(summaries)
     header = ["algorithm", "runs"]
@@ -221,7 +227,11 @@ def benchmark_table(summaries: Sequence[RunSummary], random_returns: Mapping[str
                 cells[label] += ["—", "—"]
                 continue
             for metric in ("success_rate", "normalized_return"):
-                agg = aggregate(summaries, metric, random_returns, subset, reps, seed, labels=[label])[label]
+                scored = [st for st in subset if metric != "success_rate" or st not in no_success]
+                if not scored:
+                    cells[label].append("—")
+                    continue
+                agg = aggregate(summaries, metric, random_returns, scored, reps, seed, labels=[label])[label]
                 cells[label].append(format_interval(agg))
     for label in labels:
         n_runs = len([s for s in summaries if s.label == label])
@@ -229,26 +239,29 @@ def benchmark_table(summaries: Sequence[RunSummary], random_returns: Mapping[str
     return "\n".join(lines) + "\n"
 
 
-def events_table(summaries: Sequence[RunSummary]) -> str:
-    """Markdown: per algorithm and setting, ``d_ev / d_ex`` summed over the seeds (Table 1's counts)."""
+def events_table(summaries: Sequence[RunSummary], no_success: Collection[str] = ()) -> str:
+    """Markdown: per algorithm and setting, ``d_ev / d_ex`` summed over the seeds (Table 1's counts);
+    '—' in the settings of ``no_success``, whose env reports no success to count."""
     settings = sorted({s.setting for s in summaries})
     totals = event_totals(summaries)
     lines = ["| algorithm | " + " | ".join(f"{st}: d_ev / d_ex" for st in settings) + " |",
              "|---|" + "---|" * len(settings)]
     for label in ordered_labels(summaries):
-        row = [f"{totals[(label, st)][0]} / {totals[(label, st)][1]}" if (label, st) in totals else "—"
-               for st in settings]
+        row = [f"{totals[(label, st)][0]} / {totals[(label, st)][1]}"
+               if (label, st) in totals and st not in no_success else "—" for st in settings]
         lines.append(f"| {_title(label)} | " + " | ".join(row) + " |")
     return "\n".join(lines) + "\n"
 
 
 def performance_profile_figure(summaries: Sequence[RunSummary], random_returns: Mapping[str, float],
                                path: str | os.PathLike, reps: int = BOOTSTRAP_REPS,
-                               seed: int = BOOTSTRAP_SEED) -> pathlib.Path:
+                               seed: int = BOOTSTRAP_SEED, no_success: Collection[str] = ()) -> pathlib.Path:
     """Score distributions (rliable's performance profiles): the fraction of runs x settings with a
     final success rate, or a normalized return, above each threshold tau, with 95% bootstrap bands.
 
     Algorithms without the same number of runs in every setting are left out (no stratified bootstrap).
+
+    :param no_success: settings whose env reports no success, left out of the success profile
     """
     import matplotlib.pyplot as plt
 
@@ -258,7 +271,8 @@ def performance_profile_figure(summaries: Sequence[RunSummary], random_returns: 
     fig, axes = plt.subplots(1, 2, figsize=(12, 4.5), squeeze=False)
     for ax, metric, xlabel in zip(axes[0], ("success_rate", "normalized_return"),
                                   ("final greedy success rate", "normalized return")):
-        scores = {lb: score_matrix(summaries, lb, metric, settings, random_returns) for lb in labels}
+        scored = [st for st in settings if metric != "success_rate" or st not in no_success]
+        scores = {lb: score_matrix(summaries, lb, metric, scored, random_returns) for lb in labels} if scored else {}
         low = min([0.0, *(float(x.min()) for x in scores.values())])
         taus = np.linspace(low, 1.0, 101)
         profiles: dict[str, np.ndarray] = {}
@@ -266,26 +280,30 @@ def performance_profile_figure(summaries: Sequence[RunSummary], random_returns: 
         if scores:
             with _global_numpy_seed(seed):
                 profiles, cis = library.create_performance_profile(scores, taus, reps=reps)
-        for lb in labels:
+        for lb in scores:
             (line,) = ax.plot(taus, profiles[lb], label=_title(lb))
             ax.fill_between(taus, cis[lb][0], cis[lb][1], color=line.get_color(), alpha=0.2, linewidth=0)
         ax.set_xlabel(f"{xlabel} (τ)")
         ax.set_ylabel("fraction of runs with score > τ")
         ax.set_ylim(-0.02, 1.02)
         ax.grid(alpha=0.3)
-        if labels:
+        if scores:
             ax.legend(fontsize=8)
+        elif labels:  # every setting without a success flag
+            ax.text(0.5, 0.5, "no setting reports success", ha="center", va="center", transform=ax.transAxes)
     fig.suptitle(f"Performance profiles over {len(settings)} setting(s) x seeds; bands: 95% stratified bootstrap "
                  f"({reps} reps)", fontsize=9)
     fig.tight_layout(rect=(0, 0, 1, 0.94))
     return save_figure(fig, path)
 
 
-def learning_curves_figure(runs: Mapping[pathlib.Path, RunSummary], path: str | os.PathLike) -> pathlib.Path:
+def learning_curves_figure(runs: Mapping[pathlib.Path, RunSummary], path: str | os.PathLike,
+                           no_success: Collection[str] = ()) -> pathlib.Path:
     """Success rate and team return against timesteps, one column per setting, one line per algorithm:
     each run Savitzky-Golay smoothed (``plots.smooth``), the mean over seeds and its 95% t band.
 
     :param runs: summary path -> summary (:func:`load_summaries`); runs without an npz are skipped
+    :param no_success: settings whose env reports no success: no success curves there
     """
     import matplotlib.pyplot as plt
 
@@ -301,6 +319,8 @@ def learning_curves_figure(runs: Mapping[pathlib.Path, RunSummary], path: str | 
             if not data:
                 continue
             for row, curve in enumerate((success_curve, team_reward_curve)):
+                if curve is success_curve and setting in no_success:
+                    continue
                 mean, low, high = mean_and_band([smooth(curve(d))[0] for d in data], level=CONFIDENCE)
                 if curve is success_curve:  # a rate: the t band (and the smoothing) can overshoot [0, 1]
                     mean, low, high = (np.clip(a, 0.0, 1.0) for a in (mean, low, high))
@@ -324,8 +344,11 @@ def learning_curves_figure(runs: Mapping[pathlib.Path, RunSummary], path: str | 
 
 
 def benchmark_report(runs: Mapping[pathlib.Path, RunSummary], random_returns: Mapping[str, float],
-                     reps: int = BOOTSTRAP_REPS, seed: int = BOOTSTRAP_SEED) -> str:
-    """``benchmark.md``: the headline table, the normalization, the d_ev / d_ex sums and the figures."""
+                     reps: int = BOOTSTRAP_REPS, seed: int = BOOTSTRAP_SEED, no_success: Collection[str] = ()) -> str:
+    """``benchmark.md``: the headline table, the normalization, the d_ev / d_ex sums and the figures.
+
+    :param no_success: settings whose env reports no success (see :func:`benchmark_table`)
+    """
     summaries = list(runs.values())
     if not summaries:
         raise ValueError("no run summary to aggregate")
@@ -339,8 +362,10 @@ def benchmark_report(runs: Mapping[pathlib.Path, RunSummary], random_returns: Ma
         "Each cell: interquartile mean (IQM, rliable) over runs x settings, [95% stratified-bootstrap percentile "
         f"interval, {reps} reps, seed {seed}]. '—': no run, or (for 'all') not the same number of runs in every "
         "setting.",
+        *([f"No success flag in {', '.join(sorted(no_success))}: success there is '—', 'all: success' is over the "
+           "other settings, and the ranking rests on the normalized return."] if no_success else []),
         "",
-        benchmark_table(summaries, random_returns, reps, seed),
+        benchmark_table(summaries, random_returns, reps, seed, no_success),
         "Normalized return: (R - R_random) / (R_max - R_random), R the run's final mean team return per episode, "
         "R_random the random team's in the same setting, R_max the best final return of any run in that setting "
         "(the rewards are all negative and no optimum is known).",
@@ -351,7 +376,7 @@ def benchmark_report(runs: Mapping[pathlib.Path, RunSummary], random_returns: Ma
         "",
         "## Successful episodes (Table 1's d_ev / d_ex, summed over the seeds)",
         "",
-        events_table(summaries),
+        events_table(summaries, no_success),
         "## Figures",
         "",
         "![performance profiles](performance_profile.png)",
@@ -364,26 +389,33 @@ def benchmark_report(runs: Mapping[pathlib.Path, RunSummary], random_returns: Ma
 
 def write_benchmark_report(summary_folder: str | os.PathLike, out_folder: str | os.PathLike,
                            random_returns: Mapping[str, float] | None = None, reps: int = BOOTSTRAP_REPS,
-                           seed: int = BOOTSTRAP_SEED) -> dict[str, pathlib.Path]:
+                           seed: int = BOOTSTRAP_SEED, runs: Mapping[pathlib.Path, RunSummary] | None = None,
+                           no_success: Collection[str] | None = None) -> dict[str, pathlib.Path]:
     """Read every run summary under ``summary_folder`` and write ``benchmark.md``,
     ``performance_profile.png`` and ``learning_curves.png`` into ``out_folder``.
 
     The same summaries give byte-identical Markdown (seeded bootstrap, sorted inputs, no dates).
 
     :param random_returns: setting -> random-team return; default: the folder's ``{setting}/random.json``
+    :param runs: the summaries to report (path -> summary, e.g. one study's cells); default: every
+        one under ``summary_folder``
+    :param no_success: settings whose env reports no success; default: the folder's ``random.json``
+        files that say so (:func:`settings_without_success`)
     """
-    runs = load_summaries(summary_folder)
+    runs = load_summaries(summary_folder) if runs is None else dict(sorted(runs.items()))
     if not runs:
         raise ValueError(f"{summary_folder}: no run summary (seed_*.json)")
     if random_returns is None:
         random_returns = load_random_baselines(summary_folder)
+    if no_success is None:
+        no_success = settings_without_success(summary_folder)
     out = pathlib.Path(out_folder)
     summaries = list(runs.values())
     return {
-        "benchmark": write_text(out / "benchmark.md", benchmark_report(runs, random_returns, reps, seed)),
+        "benchmark": write_text(out / "benchmark.md", benchmark_report(runs, random_returns, reps, seed, no_success)),
         "performance_profile": performance_profile_figure(summaries, random_returns, out / "performance_profile.png",
-                                                          reps, seed),
-        "learning_curves": learning_curves_figure(runs, out / "learning_curves.png"),
+                                                          reps, seed, no_success),
+        "learning_curves": learning_curves_figure(runs, out / "learning_curves.png", no_success),
     }
 
 
