@@ -4,7 +4,9 @@ A file ``zoo_configs/{algo}.yml`` maps env keys to hyperparameters. An env key i
 env id (``envs.ENV_IDS``), ``default`` (used for an env id without its own entry), or a *config
 variant*: any other name, whose entry names the env it builds with ``env_id`` (the static-goal
 protocol is ``CooperativeCollectionStatic-v0``: ``env_id: CooperativeCollection-v0`` with
-``static_goals: true``), in the way Gym registers ``...Dense-v1`` variants of one task.
+``static_goals: true``), in the way Gym registers ``...Dense-v1`` variants of one task. A variant
+may also name one of mpe2's worlds, ``env_id: mpe2:simple_spread_v3``: it is built with continuous
+actions through :class:`~sb3_br.common.vec_env.MultiAgentVecEnv` (``n_envs`` copies).
 
 Besides the algorithm's own keyword arguments (read off its class and its learner class), an
 entry may hold the zoo's keys: ``n_timesteps``, ``policy``, ``n_envs``, ``noise_type``,
@@ -60,6 +62,37 @@ def _shipped_configs() -> Traversable:
 
 CONFIG_DIR = _shipped_configs()
 DEFAULT_KEY = "default"
+MPE2_PREFIX = "mpe2:"
+
+
+def _mpe2_module(env_id: str) -> Any:
+    """mpe2's module of ``mpe2:<name>`` (e.g. ``simple_spread_v3``), or ``None`` when there is none."""
+    name = env_id[len(MPE2_PREFIX):]
+    if not name.isidentifier():
+        return None
+    try:
+        module = importlib.import_module(f"mpe2.{name}")
+    except ImportError:
+        return None
+    return module if hasattr(module, "parallel_env") else None
+
+
+def known_env_id(env_id: Any) -> bool:
+    """Whether ``env_id`` is a project env id (``envs.ENV_IDS``) or ``mpe2:<name>`` of an installed mpe2 env."""
+    if env_id in envs.ENV_IDS:
+        return True
+    return isinstance(env_id, str) and env_id.startswith(MPE2_PREFIX) and _mpe2_module(env_id) is not None
+
+
+def make_vec(env_id: str, n_envs: int, kwargs: dict[str, Any]) -> Any:
+    """``n_envs`` worlds of ``env_id``: ``envs.make_vec``, or for ``mpe2:<name>`` its parallel env with
+    continuous actions, copied through SuperSuit by :class:`~sb3_br.common.vec_env.MultiAgentVecEnv`."""
+    if env_id.startswith(MPE2_PREFIX):
+        from sb3_br.common.vec_env import MultiAgentVecEnv
+
+        module = _mpe2_module(env_id)
+        return MultiAgentVecEnv(lambda: module.parallel_env(continuous_actions=True, **kwargs), n_envs)
+    return envs.make_vec(env_id, n_envs, **kwargs)
 
 # ---------------------------------------------------------------------------- run configuration
 @dataclass
@@ -210,8 +243,9 @@ def load_run_config(
         entry = data[env_key]
         env_id = entry.get("env_id", env_key) if isinstance(entry, dict) else env_key
         where = f"{path} [{env_key}]"
-        if env_id not in envs.ENV_IDS:
+        if not known_env_id(env_id):
             hint = "" if "env_id" in (entry or {}) else f"; a config variant needs env_id (one of {sorted(envs.ENV_IDS)})"
+            hint += f" (or {MPE2_PREFIX}<name> of an installed mpe2 env)" if hint else ""
             raise ZooError(f"{where}: unknown env id {env_id!r}{hint}")
     elif env_key in envs.ENV_IDS:
         if DEFAULT_KEY not in data:
@@ -253,13 +287,13 @@ def make_envs(cfg: RunConfig, seed: int, n_envs: int | None = None, n_eval_envs:
     """
     train_kwargs = cfg.env_kwargs
     try:
-        train_env = envs.make_vec(cfg.env_id, n_envs or cfg.n_envs, **train_kwargs)
+        train_env = make_vec(cfg.env_id, n_envs or cfg.n_envs, train_kwargs)
         train_env.reset(seed=seed)
         eval_kwargs = cfg.eval_env_kwargs
-        if train_env.goals is not None:
+        if getattr(train_env, "goals", None) is not None:  # mpe2's worlds have no static goal layout
             train_kwargs = {**train_kwargs, "goals": train_env.goals.tolist()}
             eval_kwargs.setdefault("goals", train_kwargs["goals"])
-        eval_env = envs.make_vec(cfg.env_id, n_eval_envs, **eval_kwargs)
+        eval_env = make_vec(cfg.env_id, n_eval_envs, eval_kwargs)
     except (TypeError, ValueError) as exc:
         raise ZooError(f"{cfg.config_file} [{cfg.env_key}]: cannot build {cfg.env_id}: {exc}") from None
     resolved = {"env_id": cfg.env_id, "train": plain(train_kwargs), "eval": plain(eval_kwargs)}
