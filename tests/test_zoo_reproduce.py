@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import pathlib
+import shutil
 
 import numpy as np
 import pytest
@@ -52,11 +53,18 @@ def test_reproduce_writes_table1_and_figure3_then_resumes(tmp_path: pathlib.Path
     assert figure[:8] == b"\x89PNG\r\n\x1a\n" and len(figure) > 10_000
     assert "window shrunk from 31 to 9" in proc.stdout  # 10 evaluations per run: the figure says so
 
-    # An interrupted grid: one run lost its completion mark (and half its files). A second call
-    # skips the seven finished runs, reruns that one, and rewrites the table.
+    # Each run's record (summary + npz copy) is in the default records folder, {out}/records.
+    records = sorted((out / "records").glob("*/*/seed_*.json"))
+    assert len(records) == 8 and all(p.with_name(p.stem + ".evaluations.npz").is_file() for p in records)
+
+    # An interrupted grid: one run lost its completion mark (and half its files) before its record
+    # was written. A second call skips the seven recorded runs, reruns that one, and rewrites the table.
     lost = runs[0]
     (lost / "done.json").unlink()
     (lost / "evaluations.npz").unlink()
+    label, env_key, seed = lost.parts[-3:]
+    setting = next(k for k, v in SETTINGS.items() if v == env_key)
+    (out / "records" / setting / label / f"{seed}.json").unlink()
     untouched = {p: (p / "evaluations.npz").stat().st_mtime_ns for p in runs[1:]}
     monkeypatch.chdir(tmp_path)
     code, stdout, err = call_main(GRID, capsys)
@@ -69,3 +77,100 @@ def test_reproduce_writes_table1_and_figure3_then_resumes(tmp_path: pathlib.Path
     # Other settings in the same folder are refused, not mixed in.
     code, _, err = call_main([*GRID, "--budget", "0.0003"], capsys)
     assert code == 2 and "was made with other settings" in err
+
+
+# One column, static goals, two seeds: two runs of about a second each, in this process.
+SMALL = ["reproduce", "-f", "out", "--algos", "br_td3-d", "--goals", "static", "--seeds", "0", "1",
+         *GRID[GRID.index("--budget"):]]
+
+
+def _records(folder: pathlib.Path) -> list[pathlib.Path]:
+    return sorted(folder.glob("*/*/seed_*.json"))
+
+
+def test_records_make_the_grid_resumable_without_the_run_folders(tmp_path: pathlib.Path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    code, stdout, err = call_main([*SMALL, "--records", "committed"], capsys)
+    assert code == 0, err
+    assert "2 runs (0 finished, skipped; 2 to run" in stdout
+    out, committed = tmp_path / "out", tmp_path / "committed"
+    records = _records(committed)
+    assert [p.relative_to(committed).as_posix() for p in records] == ["static/br_td3-d/seed_0.json",
+                                                                       "static/br_td3-d/seed_1.json"]
+    assert not (out / "records").exists()  # --records given: nothing in the default folder
+    for path in records:
+        record = json.loads(path.read_text())
+        done = json.loads((out / "runs" / "br_td3-d" / SETTINGS["static"] / path.stem / "done.json").read_text())
+        # The cell's settings travel with the record, as in done.json, with Table 1's numbers.
+        assert record["settings"] == done["settings"] and record["settings"]["hyperparams"]["n_timesteps"] == 200
+        assert (record["d_ev"], record["d_ex"], record["n_timesteps"]) == (done["d_ev"], done["d_ex"], 200)
+        assert record["wall_time_s"] == done["wall_time_s"] and record["n_evaluations"] == 10
+        npz = path.with_name(f"{path.stem}.evaluations.npz")
+        assert record["evaluations"] == npz.name and npz.stat().st_size < 10_000
+        with np.load(npz) as ev:
+            assert ev["results"].shape == (10, 1, 3) and int(ev["d_ev"][-1]) == record["d_ev"]
+    table = (out / "table1.md").read_bytes()
+    d_ex = sum(json.loads(p.read_text())["d_ex"] for p in records)
+    assert f"| static | d_ex | {d_ex} ({PAPER_TABLE1['static']['br-TD3-d'][2]}) |" in table.decode()
+    assert "| static | runs | 2/2 |" in table.decode()
+
+    # A fresh checkout holds the committed records only: nothing trains again, the table is the same.
+    shutil.rmtree(out)
+    stamps = [p.stat().st_mtime_ns for p in records]
+    code, stdout, err = call_main([*SMALL, "--records", "committed"], capsys)
+    assert code == 0, err
+    assert "2 runs (2 finished, skipped; 0 to run" in stdout
+    assert not (out / "runs").exists() and [p.stat().st_mtime_ns for p in records] == stamps
+    assert (out / "table1.md").read_bytes() == table
+
+    # --report-only rebuilds table1.md byte for byte and figure3.png from the records alone.
+    shutil.rmtree(out)
+    code, stdout, err = call_main([*SMALL, "--records", "committed", "--report-only"], capsys)
+    assert code == 0, err
+    assert "report only: 2 of 2 runs recorded" in stdout
+    assert (out / "table1.md").read_bytes() == table
+    assert (out / "figure3.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and not (out / "runs").exists()
+    # ... and with a seed nobody ran it trains nothing, showing the cell as missing.
+    code, stdout, err = call_main([*SMALL[:SMALL.index("0")], "0", "7", *SMALL[SMALL.index("1") + 1:],
+                                   "--records", "committed", "--report-only"], capsys)
+    assert code == 0, err
+    assert "report only: 1 of 2 runs recorded" in stdout and "| static | runs | 1/2 |" in (out / "table1.md").read_text()
+    assert not (out / "runs").exists()
+
+    # A record made with other settings is a one-line error naming what differs, never mixed in.
+    code, stdout, err = call_main([*SMALL, "--records", "committed", "--budget", "0.0003"], capsys)
+    assert code == 2 and len(err.strip().splitlines()) == 1
+    assert "committed/static/br_td3-d/seed_0.json was made with other settings" in err
+    assert "hyperparams.n_timesteps" in err
+    code, _, err = call_main([*SMALL, "--records", "committed", "--report-only", "-params", "gamma:0.9"], capsys)
+    assert code == 2 and "hyperparams.gamma" in err and len(err.strip().splitlines()) == 1
+
+
+def test_each_record_is_written_as_its_run_finishes(tmp_path: pathlib.Path, capsys, monkeypatch):
+    from sb3_br.zoo import reproduce
+
+    calls = []
+    real_run = reproduce.ExperimentManager.run
+
+    def run_then_fail(self):  # the second run of the grid dies (a killed session)
+        calls.append(self.seed)
+        if len(calls) == 2:
+            raise RuntimeError("killed")
+        return real_run(self)
+
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr(reproduce.ExperimentManager, "run", run_then_fail)
+    with pytest.raises(RuntimeError, match="killed"):
+        call_main(SMALL, capsys)
+    records = _records(tmp_path / "out" / "records")
+    assert [p.name for p in records] == ["seed_0.json"]  # the first run's record did not wait for the grid
+    monkeypatch.setattr(reproduce.ExperimentManager, "run", real_run)
+    code, stdout, err = call_main(SMALL, capsys)
+    assert code == 0, err
+    assert "2 runs (1 finished, skipped; 1 to run" in stdout and len(_records(tmp_path / "out" / "records")) == 2
+
+    # A run folder that finished before its record was written is recorded without training again.
+    (tmp_path / "out" / "records" / "static" / "br_td3-d" / "seed_1.json").unlink()
+    code, stdout, err = call_main(SMALL, capsys)
+    assert code == 0, err
+    assert "2 runs (2 finished, skipped; 0 to run" in stdout and "1 finished run folder(s) recorded" in stdout

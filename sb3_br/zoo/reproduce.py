@@ -1,13 +1,24 @@
-"""``sb3-br reproduce``: the paper's grid (algorithms x {random, static goals} x seeds, SPEC §5).
+"""``sb3-br reproduce``: the paper's grid (algorithms x {random, static goals} x seeds), Table 1 and Figure 3.
 
 Each run trains with its algorithm's config (``zoo_configs/{algo}.yml``, entry
 ``CooperativeCollection-v0`` or ``CooperativeCollectionStatic-v0``), ``n_timesteps`` scaled by
-``--budget``, into ``{out}/runs/{label}/{env_key}/seed_{seed}/`` (the train layout). A run is
-finished when its ``done.json`` exists; that file is written atomically after the model and the
-evaluations, so a second call skips finished runs and restarts the rest from scratch (an
-interrupted run leaves no ``done.json``). Runs made with other settings in the same folder are an
-error, never silently mixed. At the end ``table1.md`` (Table 1's shape, the paper's numbers beside
-the measured ones) and ``figure3.png`` are written from every finished run of the grid.
+``--budget``, into ``{out}/runs/{label}/{env_key}/seed_{seed}/`` (the train layout: models and
+buffers, never committed). A run is finished when its ``done.json`` exists; that file is written
+atomically after the model and the evaluations (an interrupted run leaves none and starts again).
+
+As soon as a run finishes, its *record* goes into the records folder (``--records``, default
+``{out}/records``; the committed grid is ``--records docs/results/table1``)::
+
+    {records}/{setting}/{label}/seed_{seed}.evaluations.npz   copy of the run's evaluations.npz
+    {records}/{setting}/{label}/seed_{seed}.json              RunSummary + the run's settings, written last
+
+(about 35 kB per run at the full protocol: 500 evaluations of one episode, 3 agents). Every call
+skips each cell whose record exists, so a grid resumes in a fresh checkout from the committed
+records alone; a record (or a run folder) made with other settings is a one-line error, never
+silently mixed in. ``table1.md`` (Table 1's shape, the paper's numbers beside the measured ones)
+and ``figure3.png`` are built from the records only: ``--report-only`` rebuilds them without
+training and without the run folders. :mod:`sb3_br.zoo.study` runs its grids through the same
+:func:`run_grid`.
 """
 
 from __future__ import annotations
@@ -25,13 +36,15 @@ import numpy as np
 
 from sb3_br.algos import ALGOS
 from sb3_br.zoo.config import RunConfig, load_run_config
-from sb3_br.zoo.exp_manager import ExperimentManager, TrainOptions
+from sb3_br.zoo.exp_manager import DEFAULT_EVAL_FREQ, ExperimentManager, TrainOptions
 from sb3_br.zoo.plots import figure3, load_evaluations, team_reward_curve
+from sb3_br.zoo.run_summary import RunSummary, collect_run, summary_path
 from sb3_br.zoo.utils import ZooError, write_text
 from sb3_br.zoo.workers import worker_pool
 
 GOAL_SETTINGS = {"random": "CooperativeCollection-v0", "static": "CooperativeCollectionStatic-v0"}
 DONE_FILE = "done.json"
+RECORDS_DIR = "records"
 
 
 @dataclass(frozen=True)
@@ -100,22 +113,36 @@ class ReproduceOptions:
     env_kwargs: dict[str, Any] = field(default_factory=dict)
     eval_env_kwargs: dict[str, Any] = field(default_factory=dict)
     device: str = "auto"
+    records: str | None = None
+    report_only: bool = False
+
+    @property
+    def records_dir(self) -> pathlib.Path:
+        """``--records``, default ``{out}/records``."""
+        return pathlib.Path(self.records) if self.records is not None else pathlib.Path(self.out, RECORDS_DIR)
 
 
 @dataclass
 class RunSpec:
-    """One cell of the grid: column, goal setting, seed, its folder and its full settings."""
+    """One cell of the grid: column, setting, seed, its run folder, its full settings and its records folder."""
 
     column: Column
     setting: str
     seed: int
     path: pathlib.Path
     cfg: RunConfig
+    records: pathlib.Path
+    command: str = "reproduce"
 
     @property
     def name(self) -> str:
         """``label setting seed s`` for progress lines."""
         return f"{self.column.label} {self.setting} seed {self.seed}"
+
+    @property
+    def record_path(self) -> pathlib.Path:
+        """The cell's record: ``{records}/{setting}/{label}/seed_{seed}.json``."""
+        return summary_path(self.records, self.setting, self.column.label, self.seed)
 
     def settings(self) -> dict[str, Any]:
         """What must match for a finished run to count (stored in its ``done.json``)."""
@@ -147,26 +174,97 @@ def plan(opts: ReproduceOptions) -> list[RunSpec]:
             cfg.hyperparams["n_timesteps"] = max(1, round(cfg.n_timesteps * opts.budget))
             if opts.n_envs is not None:
                 cfg.hyperparams["n_envs"] = opts.n_envs
+            require_evaluations(cfg, f"{label} {setting}")
             for seed in dict.fromkeys(opts.seeds):
                 path = pathlib.Path(opts.out, "runs", label, env_key, f"seed_{seed}")
-                specs.append(RunSpec(column, setting, seed, path, cfg))
+                specs.append(RunSpec(column, setting, seed, path, cfg, opts.records_dir))
     return specs
 
 
-def read_done(spec: RunSpec) -> dict[str, Any] | None:
-    """The run's completion record, or ``None`` when it has not finished; refuses other settings."""
-    path = spec.path / DONE_FILE
+def require_evaluations(cfg: RunConfig, name: str) -> None:
+    """Refuse a run that would end without an evaluation: its record needs at least one.
+
+    :param name: the cell, for the message
+    """
+    every = int(cfg.hyperparams.get("eval_every_episodes", 0))
+    max_cycles = int(cfg.env_kwargs.get("max_cycles", 200))
+    episodes = cfg.n_timesteps // max(max_cycles, 1)
+    if every > 0 and episodes < every:
+        raise ZooError(f"{name}: {cfg.n_timesteps} timesteps give about {episodes} exploration episodes, fewer than "
+                       f"eval_every_episodes={every}: the run would have no evaluation (raise the budget)")
+    if every <= 0 and cfg.n_timesteps < DEFAULT_EVAL_FREQ:
+        raise ZooError(f"{name}: {cfg.n_timesteps} timesteps, fewer than one evaluation period ({DEFAULT_EVAL_FREQ}): "
+                       "the run would have no evaluation (set eval_every_episodes)")
+
+
+def _differences(stored: Any, wanted: Any, prefix: str = "") -> list[str]:
+    """The dotted keys where two settings mappings differ (for the one-line mismatch error)."""
+    if isinstance(stored, dict) and isinstance(wanted, dict):
+        return [d for k in sorted(set(stored) | set(wanted), key=str)
+                for d in _differences(stored.get(k), wanted.get(k), f"{prefix}{k}.")]
+    return [] if stored == wanted else [prefix.rstrip(".")]
+
+
+def _check_settings(stored: Any, spec: RunSpec, where: pathlib.Path, hint: str) -> None:
+    wanted = json.loads(json.dumps(spec.settings()))
+    if stored != wanted:
+        keys = _differences(stored, wanted) or ["settings"]
+        shown = ", ".join(keys[:4]) + (f" and {len(keys) - 4} more" if len(keys) > 4 else "")
+        raise ZooError(f"{where} was made with other settings than this call's ({shown} differ); {hint}")
+
+
+@dataclass(frozen=True)
+class Record:
+    """A finished cell's record: its summary file and what it holds."""
+
+    path: pathlib.Path
+    summary: RunSummary
+
+    @property
+    def evaluations(self) -> pathlib.Path | None:
+        """The record's copy of the run's ``evaluations.npz``."""
+        return self.summary.evaluations_path(self.path)
+
+
+def read_record(spec: RunSpec) -> Record | None:
+    """The cell's record, or ``None`` when it has none; a ``ZooError`` when it was made with other settings."""
+    path = spec.record_path
     if not path.is_file():
         return None
-    record = json.loads(path.read_text())
-    if record.get("settings") != json.loads(json.dumps(spec.settings())):
-        raise ZooError(f"{path} was made with other settings than this call's (budget, -params, --env-kwargs?); "
-                       "use another -f folder or the same flags")
+    try:
+        data = json.loads(path.read_text())
+        summary = RunSummary.from_dict(data, source=str(path))
+    except ValueError as exc:  # json's errors are ValueErrors too
+        raise ZooError(f"{path}: not a run record: {exc}") from None
+    _check_settings(data.get("settings"), spec, path, "use another --records folder or the same settings")
+    record = Record(path, summary)
+    if record.evaluations is None or not record.evaluations.is_file():
+        raise ZooError(f"{path}: its evaluations file {summary.evaluations} is missing; restore it or delete the record")
     return record
 
 
-def run_one(spec: RunSpec, device: str = "auto", single_thread: bool = False) -> dict[str, Any]:
-    """Train one run of the grid into its folder and mark it finished (``done.json``, atomically)."""
+def read_done(spec: RunSpec) -> dict[str, Any] | None:
+    """The run folder's completion mark, or ``None`` when it has not finished; refuses other settings."""
+    path = spec.path / DONE_FILE
+    if not path.is_file():
+        return None
+    done = json.loads(path.read_text())
+    _check_settings(done.get("settings"), spec, path, "use another -f folder or the same settings")
+    return done
+
+
+def write_record(spec: RunSpec) -> Record:
+    """Record the finished run folder of ``spec`` (npz copy first, summary last, both atomic)."""
+    try:
+        path = collect_run(spec.path, spec.records, spec.setting, spec.column.label, spec.seed,
+                           settings=json.loads(json.dumps(spec.settings())))
+    except ValueError as exc:
+        raise ZooError(f"{spec.name}: cannot record the run: {exc}") from None
+    return Record(path, RunSummary.from_json(path))
+
+
+def run_one(spec: RunSpec, device: str = "auto", single_thread: bool = False) -> Record:
+    """Train one cell into its run folder, mark it finished (``done.json``) and write its record right away."""
     if single_thread:
         import torch as th
 
@@ -174,56 +272,78 @@ def run_one(spec: RunSpec, device: str = "auto", single_thread: bool = False) ->
     if spec.path.exists():
         shutil.rmtree(spec.path)  # an interrupted run: start it again from scratch
     opts = TrainOptions(seed=spec.seed, save_path=str(spec.path), verbose=0, device=device)
-    command = f"sb3-br reproduce (run {spec.name})"
-    result = ExperimentManager(spec.cfg, opts, args_record={"reproduce": spec.name}, command=command).run()
+    command = f"sb3-br {spec.command} (run {spec.name})"
+    result = ExperimentManager(spec.cfg, opts, args_record={spec.command: spec.name}, command=command).run()
     n_evals = 0 if result.eval_callback is None else result.eval_callback.n_evaluations
-    record = {"settings": spec.settings(), "d_ex": result.d_ex, "d_ev": result.d_ev, "n_evaluations": n_evals,
-              "num_timesteps": int(result.model.num_timesteps), "wall_time_s": round(result.wall_time_s, 2)}
-    write_text(spec.path / DONE_FILE, json.dumps(record, indent=2, sort_keys=True))
-    return record
+    done = {"settings": spec.settings(), "d_ex": result.d_ex, "d_ev": result.d_ev, "n_evaluations": n_evals,
+            "num_timesteps": int(result.model.num_timesteps), "wall_time_s": round(result.wall_time_s, 2)}
+    write_text(spec.path / DONE_FILE, json.dumps(done, indent=2, sort_keys=True))
+    return write_record(spec)
 
 
-def reproduce(opts: ReproduceOptions) -> tuple[pathlib.Path, pathlib.Path]:
-    """Run the grid's unfinished runs (``--n-jobs`` processes), then write ``table1.md`` and ``figure3.png``."""
+def run_grid(specs: list[RunSpec], n_jobs: int = 1, device: str = "auto", report_only: bool = False,
+             name: str = "reproduce", detail: str = "") -> dict[int, Record]:
+    """Run every cell of ``specs`` without a record (``n_jobs`` processes); return the records by cell index.
+
+    A cell whose run folder finished (``done.json``) but has no record yet is recorded without
+    training again. With ``report_only`` nothing trains: the cells without a record stay missing.
+
+    :param name: the command, for the progress lines
+    :param detail: appended to the first progress line (budget, output folder)
+    """
     from tqdm.auto import tqdm
 
-    specs = plan(opts)
-    records: dict[int, dict[str, Any]] = {}
+    records: dict[int, Record] = {}
+    adopted = 0
     for i, spec in enumerate(specs):
-        done = read_done(spec)
-        if done is not None:
-            records[i] = done
-    pending = [i for i in range(len(specs)) if i not in records]
-    cfg0 = specs[0].cfg
-    print(f"reproduce: {len(specs)} runs ({len(records)} finished, skipped; {len(pending)} to run on "
-          f"{min(opts.n_jobs, max(len(pending), 1))} process(es)), {cfg0.n_timesteps} timesteps each "
-          f"(budget {opts.budget:g}), output {opts.out}")
-    _warn_without_evaluations(cfg0)
+        record = read_record(spec)
+        if record is None and not report_only and read_done(spec) is not None:
+            record, adopted = write_record(spec), adopted + 1
+        if record is not None:
+            records[i] = record
+    pending = [] if report_only else [i for i in range(len(specs)) if i not in records]
+    if report_only:
+        print(f"{name}: report only: {len(records)} of {len(specs)} runs recorded in {specs[0].records}{detail}")
+        return records
+    print(f"{name}: {len(specs)} runs ({len(records)} finished, skipped; {len(pending)} to run on "
+          f"{min(n_jobs, max(len(pending), 1))} process(es)), records {specs[0].records}{detail}"
+          + (f"; {adopted} finished run folder(s) recorded" if adopted else ""))
     # The bar only where someone watches; a log file gets the one line per run below.
-    bar = tqdm(total=len(specs), initial=len(records), desc="reproduce", unit="run", disable=not sys.stderr.isatty())
+    bar = tqdm(total=len(specs), initial=len(records), desc=name, unit="run", disable=not sys.stderr.isatty())
     start = time.time()
 
-    def finished(i: int, record: dict[str, Any]) -> None:
+    def finished(i: int, record: Record) -> None:
         records[i] = record
         bar.update(1)
-        bar.write(f"[{len(records)}/{len(specs)}] {specs[i].name}: d_ev {record['d_ev']}, d_ex {record['d_ex']}, "
-                  f"{record['n_evaluations']} evaluations, {record['wall_time_s']:.1f} s")
+        s = record.summary
+        bar.write(f"[{len(records)}/{len(specs)}] {specs[i].name}: d_ev {s.d_ev}, d_ex {s.d_ex}, "
+                  f"{s.n_evaluations} evaluations, {s.wall_time_s or 0.0:.1f} s")
 
     try:
-        if opts.n_jobs == 1 or len(pending) <= 1:
+        if n_jobs == 1 or len(pending) <= 1:
             for i in pending:
-                finished(i, run_one(specs[i], opts.device))
+                finished(i, run_one(specs[i], device))
         else:
             # Spawned workers that end with this process (SIGTERM or kill -9): no run trains on unwatched.
-            with worker_pool(min(opts.n_jobs, len(pending))) as pool:
-                futures = {pool.submit(run_one, specs[i], opts.device, True): i for i in pending}
+            with worker_pool(min(n_jobs, len(pending))) as pool:
+                futures = {pool.submit(run_one, specs[i], device, True): i for i in pending}
                 while futures:
                     done, _ = wait(futures, return_when=FIRST_COMPLETED)
                     for future in done:
                         finished(futures.pop(future), future.result())
     finally:
         bar.close()
-    print(f"reproduce: grid finished in {time.time() - start:.1f} s")
+    print(f"{name}: grid finished in {time.time() - start:.1f} s")
+    return records
+
+
+def reproduce(opts: ReproduceOptions) -> tuple[pathlib.Path, pathlib.Path]:
+    """Run the grid's unrecorded runs (``--n-jobs`` processes), then write ``table1.md`` and ``figure3.png``
+    from the records (``--report-only``: no training, only those two files)."""
+    specs = plan(opts)
+    cfg0 = specs[0].cfg
+    records = run_grid(specs, opts.n_jobs, opts.device, opts.report_only, "reproduce",
+                       f", {cfg0.n_timesteps} timesteps each (budget {opts.budget:g}), output {opts.out}")
     table = write_text(pathlib.Path(opts.out, "table1.md"), table1(specs, records, opts))
     notes = figure3(_figure_panels(specs, records), pathlib.Path(opts.out, "figure3.png"))
     for note in notes:
@@ -232,19 +352,13 @@ def reproduce(opts: ReproduceOptions) -> tuple[pathlib.Path, pathlib.Path]:
     return table, pathlib.Path(opts.out, "figure3.png")
 
 
-def _warn_without_evaluations(cfg: RunConfig) -> None:
-    every = int(cfg.hyperparams.get("eval_every_episodes", 0))
-    max_cycles = int(cfg.env_kwargs.get("max_cycles", 200))
-    episodes = cfg.n_timesteps // max(max_cycles, 1)
-    if every > 0 and episodes < every:
-        print(f"reproduce: warning: {cfg.n_timesteps} timesteps give about {episodes} exploration episodes, fewer "
-              f"than eval_every_episodes={every}: the runs will have no evaluation")
+def record_rewards(record: Record, agent: int) -> tuple[np.ndarray, np.ndarray]:
+    """(reward per step of ``agent`` in each evaluation episode, team reward curve) from a record's npz.
 
-
-def _run_rewards(spec: RunSpec, agent: int) -> tuple[np.ndarray, np.ndarray]:
-    """(reward per step of ``agent`` in each evaluation episode, team reward curve) of a finished run."""
-    path = spec.path / "evaluations.npz"
-    if not path.is_file():
+    :param agent: agent index (the last agent when the run has fewer)
+    """
+    path = record.evaluations
+    if path is None or not path.is_file():
         return np.zeros(0), np.zeros(0)
     ev = load_evaluations(path)
     results, lengths = np.asarray(ev["results"], dtype=np.float64), np.asarray(ev["ep_lengths"], dtype=np.float64)
@@ -254,16 +368,16 @@ def _run_rewards(spec: RunSpec, agent: int) -> tuple[np.ndarray, np.ndarray]:
     return (results[..., agent] / np.maximum(lengths, 1)).ravel(), team_reward_curve(ev)
 
 
-def _figure_panels(specs: list[RunSpec], records: dict[int, dict[str, Any]]) -> dict[str, dict[str, list[np.ndarray]]]:
+def _figure_panels(specs: list[RunSpec], records: dict[int, Record]) -> dict[str, dict[str, list[np.ndarray]]]:
     panels: dict[str, dict[str, list[np.ndarray]]] = {}
     for i, spec in enumerate(specs):
         panel = panels.setdefault(spec.setting, {}).setdefault(spec.column.title, [])
         if i in records:
-            panel.append(_run_rewards(spec, 1)[1])
+            panel.append(record_rewards(records[i], 1)[1])
     return panels
 
 
-def table1(specs: list[RunSpec], records: dict[int, dict[str, Any]], opts: ReproduceOptions) -> str:
+def table1(specs: list[RunSpec], records: dict[int, Record], opts: ReproduceOptions) -> str:
     """Table 1 as Markdown: per goal setting, r(2), d_ev and d_ex of each column, measured (paper)."""
     by_label = {s.column.label: s.column for s in specs}  # Column holds a dict: not hashable
     columns = list(by_label.values())
@@ -276,22 +390,24 @@ def table1(specs: list[RunSpec], records: dict[int, dict[str, Any]], opts: Repro
         f"{cfg0.n_timesteps} timesteps per run (budget {opts.budget:g} of the protocol's "
         f"{round(cfg0.n_timesteps / opts.budget)}), seeds {seeds}; the paper: 1,000,000 timesteps, 8 seeds.",
         "r(2): mean ± std of agent_1's reward per step over every evaluation episode of every seed; "
-        "d_ev / d_ex: successful evaluation / exploration episodes summed over the seeds. "
+        "d_ev / d_ex: successful evaluation / exploration episodes summed over the seeds; "
+        "wall: mean training time per run (not in the paper). "
         "Each cell: measured (paper). '—': no finished run or no evaluation.",
         "",
         "| goals | metric | " + " | ".join(c.title for c in columns) + " |",
         "|---|---|" + "---|" * len(columns),
     ]
     for setting in settings:
-        cells: dict[str, list[str]] = {"r(2)": [], "d_ev": [], "d_ex": [], "runs": []}
+        cells: dict[str, list[str]] = {"r(2)": [], "d_ev": [], "d_ex": [], "runs": [], "wall": []}
         for column in columns:
             runs = [(i, s) for i, s in enumerate(specs) if s.column.label == column.label and s.setting == setting]
             done = [(i, s) for i, s in runs if i in records]
-            rps = np.concatenate([_run_rewards(s, 1)[0] for _, s in done]) if done else np.zeros(0)
+            rps = np.concatenate([record_rewards(records[i], 1)[0] for i, _ in done]) if done else np.zeros(0)
             paper = PAPER_TABLE1.get(setting, {}).get(column.title)
             measured_r = f"{rps.mean():.2f} ± {rps.std():.2f}" if rps.size else "—"
-            d_ev = str(sum(records[i]["d_ev"] for i, _ in done)) if done else "—"
-            d_ex = str(sum(records[i]["d_ex"] for i, _ in done)) if done else "—"
+            d_ev = str(sum(records[i].summary.d_ev for i, _ in done)) if done else "—"
+            d_ex = str(sum(records[i].summary.d_ex for i, _ in done)) if done else "—"
+            walls = [records[i].summary.wall_time_s for i, _ in done if records[i].summary.wall_time_s is not None]
             if paper is not None:
                 (mean, std), p_ev, p_ex = paper
                 measured_r += f" ({mean:.2f} ± {std:.2f})"
@@ -301,6 +417,14 @@ def table1(specs: list[RunSpec], records: dict[int, dict[str, Any]], opts: Repro
             cells["d_ev"].append(d_ev)
             cells["d_ex"].append(d_ex)
             cells["runs"].append(f"{len(done)}/{len(runs)}")
+            cells["wall"].append(_duration(float(np.mean(walls))) if walls else "—")
         for metric, values in cells.items():
             lines.append(f"| {setting} | {metric} | " + " | ".join(values) + " |")
     return "\n".join(lines) + "\n"
+
+
+def _duration(seconds: float) -> str:
+    """``42 s``, ``12.5 min`` or ``3.20 h``."""
+    if seconds < 120:
+        return f"{seconds:.0f} s"
+    return f"{seconds / 60:.1f} min" if seconds < 7200 else f"{seconds / 3600:.2f} h"
