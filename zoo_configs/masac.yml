@@ -47,3 +47,87 @@ CooperativeCollectionStatic-v0:
 
 default:
   <<: *protocol
+
+# ---------------------------------------------------------------------------------------------
+# The benchmark's settings (studies/benchmark.yml; Collection3-v0 is also studies/ablation.yml's).
+# Every algorithm's file holds the same learner settings for them (an update round every 8
+# transitions summed over the worlds, i.e. one per joint step of 8 worlds, with 4 gradient steps:
+# half a gradient step per transition, 100 times the protocol's rate); only each algorithm's own
+# keys differ (exploration noise for deterministic actors, ent_coef for SAC-style ones, br_mode).
+# One greedy evaluation of 10 episodes on one world every `eval_every_episodes` episodes.
+
+# The easy preset of sb3_br/presets.py (EASY_WORLD, EASY_N_ENVS, EASY_LEARNER): two agents, a fixed
+# goal layout, goal radius 0.15 in a 0.5 arena, 50-step episodes; 20,000 timesteps, 20 evaluations.
+EasyCollection-v0:
+  env_id: CooperativeCollection-v0
+  n_timesteps: 20000
+  policy: MlpPolicy
+  n_envs: 8
+  env_kwargs:
+    n_agents: 2
+    static_goals: true
+    goals: [[0.25, 0.3], [-0.3, -0.2]]
+    goal_radius: 0.15
+    arena_size: 0.5
+    max_cycles: 50
+  eval_every_episodes: 20
+  eval_episodes: 10
+  learning_starts: 1000
+  batch_size: 128
+  buffer_size: 50000
+  train_freq: 8
+  gradient_steps: 4
+  gamma: 0.95
+  tau: 0.01
+  learning_rate: 0.001
+  policy_kwargs: "dict(net_arch=[64, 64])"
+  ent_coef: auto_0.2
+
+# Three agents, a static goal layout drawn from each run's seed, goal radius 0.1 in a 0.5 arena,
+# 100-step episodes; 30,000 timesteps, 15 evaluations. Seed 0, one core, 50 greedy episodes:
+# MADDPG 112 s, success 0.46 (return -140); ITD3 103 s, success 0.08 (-192); random team 0.02 (-226).
+Collection3-v0:
+  env_id: CooperativeCollection-v0
+  n_timesteps: 30000
+  policy: MlpPolicy
+  n_envs: 8
+  env_kwargs:
+    n_agents: 3
+    static_goals: true
+    goal_radius: 0.1
+    arena_size: 0.5
+    max_cycles: 100
+  eval_every_episodes: 20
+  eval_episodes: 10
+  learning_starts: 1000
+  batch_size: 128
+  buffer_size: 50000
+  train_freq: 8
+  gradient_steps: 4
+  gamma: 0.95
+  tau: 0.01
+  learning_rate: 0.001
+  policy_kwargs: "dict(net_arch=[64, 64])"
+  ent_coef: auto_0.2
+
+# mpe2's simple_spread_v3 (3 agents, 3 landmarks, 25-step episodes, local_ratio 0.5) with continuous
+# actions; no success flag: the benchmark ranks it on the normalized return. 25,000 timesteps, 25 evaluations.
+SimpleSpread-v3:
+  env_id: "mpe2:simple_spread_v3"
+  n_timesteps: 25000
+  policy: MlpPolicy
+  n_envs: 8
+  env_kwargs:
+    max_cycles: 25
+  eval_every_episodes: 40
+  eval_episodes: 10
+  learning_starts: 1000
+  batch_size: 128
+  buffer_size: 50000
+  train_freq: 8
+  gradient_steps: 4
+  gamma: 0.95
+  tau: 0.01
+  learning_rate: 0.001
+  policy_kwargs: "dict(net_arch=[64, 64])"
+  ent_coef: auto_0.2

@@ -5,7 +5,8 @@
     sb3-br enjoy --algo br_td3 --env CooperativeCollection-v0 -f logs [--exp-id 0] [--load-best] [--gif out.gif]
     sb3-br export --algo br_td3 --env CooperativeCollection-v0 -f logs [--exp-id 0] [--load-best] -o deploy
     sb3-br plot --algos br_td3 br_sac --env CooperativeCollection-v0 -f logs -o curves.png
-    sb3-br reproduce -f reproduction [--algos ...] [--seeds 0 1 ...] [--budget 0.001] [--n-jobs 2]
+    sb3-br reproduce -f reproduction [--algos ...] [--seeds 0 1 ...] [--budget 0.001] [--n-jobs 2] [--records DIR]
+    sb3-br study --config studies/sensitivity.yml [-f OUT] [--records DIR] [--n-jobs 2] [--report-only]
 
 A user error (unknown algorithm or env id, malformed ``key:value``, bad config key or value, a
 storage that cannot be opened) prints one line on stderr and exits with status 2, before anything
@@ -131,15 +132,34 @@ def _reproduce_parser(sub: Any) -> None:
     p.add_argument("--n-jobs", type=int, default=1, help="runs in parallel (local processes)")
     p.add_argument("--n-envs", type=int, default=None, help="override the number of worlds per run")
     p.add_argument("--device", default="auto")
+    p.add_argument("--records", default=None, metavar="DIR",
+                   help="folder of the per-run records that make the grid resumable (default {folder}/records; "
+                        "the committed grid: docs/results/table1)")
+    p.add_argument("--report-only", action="store_true",
+                   help="train nothing: write table1.md and figure3.png from the records alone")
     _add_kwargs_flags(p)
     p.set_defaults(func=_reproduce)
+
+
+def _study_parser(sub: Any) -> None:
+    p = sub.add_parser("study", help="a grid of runs from a study file (studies/*.yml), its table and figure (resumable)")
+    p.add_argument("--config", required=True, metavar="FILE", help="the study's YAML file, e.g. studies/sensitivity.yml")
+    p.add_argument("-f", "--folder", default=None, help="output folder (default studies_output/{study name})")
+    p.add_argument("--records", default=None, metavar="DIR",
+                   help="folder of the per-run records (default {folder}/records; committed: docs/results/{name})")
+    p.add_argument("--n-jobs", type=int, default=1, help="runs in parallel (local processes)")
+    p.add_argument("--report-only", action="store_true", help="train nothing: write the report from the records alone")
+    p.add_argument("--seeds", nargs="+", type=int, default=None, help="seeds (default: the study's)")
+    p.add_argument("--budget", type=float, default=None, help="scale factor on n_timesteps (default: the study's)")
+    p.add_argument("--device", default="auto")
+    p.set_defaults(func=_study)
 
 
 def build_parser() -> argparse.ArgumentParser:
     """The parser of every subcommand."""
     parser = _Parser(prog=PROG, description="rl-zoo style training, tuning and reproduction of br-AC teams.")
     sub = parser.add_subparsers(dest="command", parser_class=_Parser)
-    for add in (_train_parser, _enjoy_parser, _export_parser, _plot_parser, _reproduce_parser):
+    for add in (_train_parser, _enjoy_parser, _export_parser, _plot_parser, _reproduce_parser, _study_parser):
         add(sub)
     return parser
 
@@ -225,7 +245,7 @@ def _reproduce(args: argparse.Namespace, argv: Sequence[str]) -> int:
         raise ZooError("give --seeds or --n-seeds, not both")
     _positive("--n-seeds", args.n_seeds)
     opts = ReproduceOptions(out=args.folder, budget=args.budget, n_jobs=args.n_jobs, n_envs=args.n_envs,
-                            device=args.device,
+                            device=args.device, records=args.records, report_only=args.report_only,
                             hyperparams=parse_key_values(args.hyperparams, "-params"),
                             env_kwargs=parse_key_values(args.env_kwargs, "--env-kwargs"),
                             eval_env_kwargs=parse_key_values(args.eval_env_kwargs, "--eval-env-kwargs"))
@@ -238,6 +258,14 @@ def _reproduce(args: argparse.Namespace, argv: Sequence[str]) -> int:
     if args.goals:
         opts.goals = list(args.goals)
     reproduce(opts)
+    return 0
+
+
+def _study(args: argparse.Namespace, argv: Sequence[str]) -> int:
+    from sb3_br.zoo.study import StudyOptions, run_study
+
+    run_study(StudyOptions(config=args.config, out=args.folder, records=args.records, n_jobs=args.n_jobs,
+                           report_only=args.report_only, seeds=args.seeds, budget=args.budget, device=args.device))
     return 0
 
 

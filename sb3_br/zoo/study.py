@@ -1,0 +1,393 @@
+"""``sb3-br study``: a grid of runs described by a YAML file (``studies/*.yml``), its table and figure.
+
+A study file lists ``settings`` (a zoo env key with optional overrides) and ``variants`` (a column
+of Table 1 -- ``br_td3-d``, ``maddpg``, ... -- with optional overrides that change one thing)::
+
+    name: sensitivity           # the report's name; the committed records go to docs/results/{name}
+    report: table               # 'table' (default) or 'benchmark' (rliable IQM, stats.write_benchmark_report)
+    seeds: [0, 1, 2]
+    budget: 1.0                 # scale factor on each entry's n_timesteps (1.0: the zoo config's)
+    n_envs: 64                  # optional: worlds per run for every cell (default: each entry's)
+    hyperparams: {}             # optional: over every cell
+    settings:
+      - name: static
+        env: CooperativeCollectionStatic-v0    # an entry of zoo_configs/{algo}.yml
+        env_kwargs: {}                          # optional, over the entry's
+        eval_env_kwargs: {}                     # optional
+        hyperparams: {}                         # optional
+    variants:
+      - name: br_td3-d.goal_radius=0.05
+        algo: br_td3-d                          # a column label (reproduce.COLUMNS) or an algorithm
+        env_kwargs: {goal_radius: 0.05}         # optional; hyperparams / eval_env_kwargs likewise
+
+Every cell (setting x variant x seed) is validated with the zoo's machinery
+(:func:`~sb3_br.zoo.config.load_run_config`) before anything runs; a bad key, column or env key is
+one line naming it and the file. The cells run through :func:`~sb3_br.zoo.reproduce.run_grid`, as
+``reproduce``: into ``{out}/runs/{setting}/{variant}/seed_{seed}/``, each finished run's record
+written right away into ``{records}/{setting}/{variant}/seed_{seed}.json`` (+ its npz), and every
+recorded cell skipped, so a study resumes across sessions from the committed records. The report
+is built from the records alone (``--report-only``: no training).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import pathlib
+import re
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from sb3_br.algos import ALGOS
+from sb3_br.zoo.config import RunConfig, load_run_config, make_envs, read_yaml
+from sb3_br.zoo.exp_manager import EVAL_SEED_OFFSET
+from sb3_br.zoo.reproduce import Column, Record, RunSpec, require_evaluations, resolve_column, run_grid
+from sb3_br.zoo.run_summary import RANDOM_FILE, random_team_return, write_random_baseline
+from sb3_br.zoo.schema import validate_env_kwargs, validate_hyperparams
+from sb3_br.zoo.utils import ZooError, write_text
+
+REPORTS = ("table", "benchmark")
+STUDY_KEYS = ("name", "description", "report", "seeds", "budget", "n_envs", "hyperparams", "settings", "variants")
+SETTING_KEYS = ("name", "description", "env", "env_kwargs", "eval_env_kwargs", "hyperparams")
+VARIANT_KEYS = ("name", "description", "algo", "hyperparams", "env_kwargs", "eval_env_kwargs")
+# Hyperparameters a study sets in its own way: the budget scales n_timesteps, n_envs is one key,
+# env kwargs are merged (a hyperparams 'env_kwargs' would replace the entry's whole mapping).
+STUDY_OWNED = {"n_timesteps": "budget", "n_envs": "n_envs", "env_kwargs": "env_kwargs",
+               "eval_env_kwargs": "eval_env_kwargs", "env_id": "env (a zoo env key)"}
+RANDOM_EPISODES = 100
+DEFAULT_OUT = "studies_output"
+# Names become folder names of the records: one portable path component each.
+_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.+=-]*")
+
+
+@dataclass(frozen=True)
+class StudySetting:
+    """One setting of a study: a zoo env key and the overrides every variant shares there."""
+
+    name: str
+    env_key: str
+    env_kwargs: dict[str, Any] = field(default_factory=dict)
+    eval_env_kwargs: dict[str, Any] = field(default_factory=dict)
+    hyperparams: dict[str, Any] = field(default_factory=dict)
+    where: str = "settings"
+
+
+@dataclass(frozen=True)
+class StudyVariant:
+    """One variant of a study: a column (algorithm and its fixed settings) with its own overrides."""
+
+    name: str
+    column: Column
+    hyperparams: dict[str, Any] = field(default_factory=dict)
+    env_kwargs: dict[str, Any] = field(default_factory=dict)
+    eval_env_kwargs: dict[str, Any] = field(default_factory=dict)
+    where: str = "variants"
+
+
+@dataclass
+class Study:
+    """A parsed study file (:func:`load_study`)."""
+
+    name: str
+    path: pathlib.Path
+    report: str
+    seeds: list[int]
+    budget: float
+    settings: list[StudySetting]
+    variants: list[StudyVariant]
+    n_envs: int | None = None
+    hyperparams: dict[str, Any] = field(default_factory=dict)
+    description: str = ""
+
+
+def _check_keys(data: dict[str, Any], allowed: tuple[str, ...], where: str) -> None:
+    import difflib
+
+    for key in data:
+        if key not in allowed:
+            close = difflib.get_close_matches(str(key), allowed, n=1)
+            hint = f"; did you mean {close[0]!r}?" if close else f"; known: {', '.join(allowed)}"
+            raise ZooError(f"{where}: unknown key {key!r}{hint}")
+
+
+def _mapping(data: dict[str, Any], key: str, where: str) -> dict[str, Any]:
+    value = data.get(key) or {}
+    if not isinstance(value, dict):
+        raise ZooError(f"{where}: {key!r} must be a mapping, got {value!r}")
+    return dict(value)
+
+
+def _hyperparams(data: dict[str, Any], where: str) -> dict[str, Any]:
+    value = _mapping(data, "hyperparams", where)
+    for key in value:
+        if key in STUDY_OWNED:
+            raise ZooError(f"{where}: hyperparams: {key!r} is set by the study's {STUDY_OWNED[key]!r} key, "
+                           "not in hyperparams")
+    return value
+
+
+def _name(data: dict[str, Any], where: str) -> str:
+    name = data.get("name")
+    if not isinstance(name, str) or _NAME.fullmatch(name) is None:
+        raise ZooError(f"{where}: 'name' must be a folder name (letters, digits and _ . + = -), got {name!r}")
+    return name
+
+
+def _entries(data: dict[str, Any], key: str, where: str) -> list[dict[str, Any]]:
+    value = data.get(key)
+    if not isinstance(value, list) or not value or not all(isinstance(v, dict) for v in value):
+        raise ZooError(f"{where}: {key!r} must be a non-empty list of mappings")
+    return value
+
+
+def load_study(path: str | pathlib.Path) -> Study:
+    """Parse and check a study file's structure (the cells themselves are checked by :func:`plan_study`)."""
+    path = pathlib.Path(path)
+    data = read_yaml(path)
+    where = str(path)
+    _check_keys(data, STUDY_KEYS, where)
+    name = _name(data, where)
+    report = data.get("report", "table")
+    if report not in REPORTS:
+        raise ZooError(f"{where}: 'report' must be one of {', '.join(REPORTS)}, got {report!r}")
+    seeds = data.get("seeds")
+    if (not isinstance(seeds, list) or not seeds
+            or not all(isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in seeds)):
+        raise ZooError(f"{where}: 'seeds' must be a non-empty list of non-negative integers, got {seeds!r}")
+    budget = data.get("budget", 1.0)
+    if isinstance(budget, bool) or not isinstance(budget, (int, float)) or not budget > 0:
+        raise ZooError(f"{where}: 'budget' must be a positive number, got {budget!r}")
+    n_envs = data.get("n_envs")
+    if n_envs is not None and (isinstance(n_envs, bool) or not isinstance(n_envs, int) or n_envs < 1):
+        raise ZooError(f"{where}: 'n_envs' must be a positive integer, got {n_envs!r}")
+    settings = []
+    for j, entry in enumerate(_entries(data, "settings", where)):
+        at = f"{where}: settings[{j}]"
+        setting_name = _name(entry, at)
+        at = f"{at} ({setting_name})"
+        _check_keys(entry, SETTING_KEYS, at)
+        env_key = entry.get("env")
+        if not isinstance(env_key, str):
+            raise ZooError(f"{at}: 'env' must name a zoo env key (e.g. CooperativeCollection-v0), got {env_key!r}")
+        settings.append(StudySetting(setting_name, env_key, _mapping(entry, "env_kwargs", at),
+                                     _mapping(entry, "eval_env_kwargs", at), _hyperparams(entry, at), at))
+    variants = []
+    for i, entry in enumerate(_entries(data, "variants", where)):
+        at = f"{where}: variants[{i}]"
+        variant_name = _name(entry, at)
+        at = f"{at} ({variant_name})"
+        _check_keys(entry, VARIANT_KEYS, at)
+        label = entry.get("algo")
+        if not isinstance(label, str):
+            raise ZooError(f"{at}: 'algo' must be a column label such as br_td3-d or maddpg, got {label!r}")
+        try:
+            base = resolve_column(label)
+        except ZooError as exc:
+            raise ZooError(f"{at}: 'algo': {exc}") from None
+        hyperparams = _hyperparams(entry, at)
+        for key, value in base.params.items():
+            if key in hyperparams and hyperparams[key] != value:
+                raise ZooError(f"{at}: hyperparams: {key!r} is {value!r} in column {label!r}; choose another column")
+        title = base.title if variant_name == base.label else variant_name
+        variants.append(StudyVariant(variant_name, Column(variant_name, base.algo, title, dict(base.params)),
+                                     hyperparams, _mapping(entry, "env_kwargs", at),
+                                     _mapping(entry, "eval_env_kwargs", at), at))
+    for kind, names in (("settings", [s.name for s in settings]), ("variants", [v.name for v in variants])):
+        twice = sorted({n for n in names if names.count(n) > 1})
+        if twice:
+            raise ZooError(f"{where}: {kind}: name {twice[0]!r} is used twice")
+    return Study(name=name, path=path, report=report, seeds=list(dict.fromkeys(seeds)), budget=float(budget),
+                 settings=settings, variants=variants, n_envs=n_envs, hyperparams=_hyperparams(data, where),
+                 description=str(data.get("description", "")).strip())
+
+
+@dataclass
+class StudyOptions:
+    """``study`` flags.
+
+    :param config: the study file
+    :param out: output folder (default ``studies_output/{name}``)
+    :param records: records folder (default ``{out}/records``)
+    :param seeds: override the study's seeds
+    :param budget: override the study's budget
+    """
+
+    config: str
+    out: str | None = None
+    records: str | None = None
+    n_jobs: int = 1
+    report_only: bool = False
+    seeds: list[int] | None = None
+    budget: float | None = None
+    device: str = "auto"
+
+
+def cell_config(study: Study, setting: StudySetting, variant: StudyVariant, budget: float) -> RunConfig:
+    """The validated run configuration of one cell: the zoo entry, then the study's, the setting's
+    and the variant's overrides, the column's fixed settings last; ``n_timesteps`` scaled by ``budget``."""
+    algo_cls = ALGOS[variant.column.algo]
+    # Each part first on its own, so that an error names the part of the file it is in.
+    for part, at in ((study.hyperparams, f"{study.path}"), (setting.hyperparams, setting.where),
+                     (variant.hyperparams, variant.where)):
+        validate_hyperparams(part, algo_cls, f"{at}: hyperparams ({variant.column.algo})")
+    for owner in (setting, variant):
+        validate_env_kwargs(owner.env_kwargs, f"{owner.where}: env_kwargs")
+        validate_env_kwargs(owner.eval_env_kwargs, f"{owner.where}: eval_env_kwargs")
+    hyperparams = {**study.hyperparams, **setting.hyperparams, **variant.hyperparams, **variant.column.params}
+    where = f"{study.path}: settings {setting.name!r} x variants {variant.name!r}"
+    try:
+        cfg = load_run_config(variant.column.algo, setting.env_key, hyperparams=hyperparams,
+                              env_kwargs={**setting.env_kwargs, **variant.env_kwargs},
+                              eval_env_kwargs={**setting.eval_env_kwargs, **variant.eval_env_kwargs})
+    except ZooError as exc:
+        raise ZooError(f"{where}: {exc}") from None
+    cfg.hyperparams["n_timesteps"] = max(1, round(cfg.n_timesteps * budget))
+    if study.n_envs is not None:
+        cfg.hyperparams["n_envs"] = study.n_envs
+    require_evaluations(cfg, where)
+    return cfg
+
+
+def plan_study(study: Study, opts: StudyOptions) -> list[RunSpec]:
+    """Validate every cell of ``study`` and list them, settings outermost (nothing is written)."""
+    if opts.n_jobs < 1:
+        raise ZooError(f"--n-jobs must be at least 1, got {opts.n_jobs}")
+    budget = study.budget if opts.budget is None else opts.budget
+    if not budget > 0:
+        raise ZooError(f"--budget must be positive, got {budget}")
+    seeds = study.seeds if opts.seeds is None else list(dict.fromkeys(opts.seeds))
+    if not seeds:
+        raise ZooError("--seeds: give at least one seed")
+    out, records = output_folders(study, opts)
+    specs = []
+    for setting in study.settings:
+        for variant in study.variants:
+            cfg = cell_config(study, setting, variant, budget)
+            for seed in seeds:
+                path = out / "runs" / setting.name / variant.name / f"seed_{seed}"
+                specs.append(RunSpec(variant.column, setting.name, seed, path, cfg, records, command="study"))
+    return specs
+
+
+def output_folders(study: Study, opts: StudyOptions) -> tuple[pathlib.Path, pathlib.Path]:
+    """``(out, records)``: ``-f`` (default ``studies_output/{name}``) and ``--records`` (default ``{out}/records``)."""
+    out = pathlib.Path(opts.out) if opts.out is not None else pathlib.Path(DEFAULT_OUT, study.name)
+    return out, pathlib.Path(opts.records) if opts.records is not None else out / "records"
+
+
+def _mean_std(values: list[float], digits: int = 2) -> str:
+    if not values:
+        return "—"
+    text = f"{np.mean(values):.{digits}f} ± {np.std(values):.{digits}f}"
+    return text.replace("-", "−")
+
+
+def _reward_per_step(record: Record) -> float:
+    """Mean team reward per step over every evaluation episode of the run (Table 1's r, team mean)."""
+    from sb3_br.zoo.plots import load_evaluations
+
+    path = record.evaluations
+    if path is None:
+        return math.nan
+    ev = load_evaluations(path)
+    results = np.asarray(ev["results"], dtype=np.float64)
+    lengths = np.maximum(np.asarray(ev["ep_lengths"], dtype=np.float64), 1)
+    return float((results.mean(axis=-1) / lengths).mean()) if results.size else math.nan
+
+
+def study_table(study: Study, specs: list[RunSpec], records: dict[int, Record]) -> str:
+    """The study's Markdown report: per setting and variant, the final success rate, r, d_ev and d_ex
+    (mean ± std over the recorded seeds) and the count of recorded runs."""
+    timesteps = sorted({s.cfg.n_timesteps for s in specs})
+    seeds = sorted({s.seed for s in specs})
+    lines = [f"# Study: {study.name}", ""]
+    if study.description:
+        lines += [study.description, ""]
+    lines += [
+        f"{study.path.name}: {len(study.settings)} setting(s) x {len(study.variants)} variant(s) x seeds {seeds}, "
+        f"{', '.join(map(str, timesteps))} timesteps per run.",
+        "success: final greedy success rate (mean of the last evaluations); r: mean team reward per step over every "
+        "evaluation episode; d_ev / d_ex: successful evaluation / exploration episodes of a run. Each cell: mean ± std "
+        "over the recorded seeds. '—': no recorded run.",
+        "",
+        "| setting | variant | algorithm | runs | success | r | d_ev | d_ex |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    cells: dict[tuple[str, str], list[int]] = {}
+    for i, spec in enumerate(specs):
+        cells.setdefault((spec.setting, spec.column.label), []).append(i)
+    algos = {v.name: v.column.algo for v in study.variants}
+    for (setting, variant), indices in cells.items():
+        done = [records[i] for i in indices if i in records]
+        row = [setting, variant, algos[variant], f"{len(done)}/{len(indices)}",
+               _mean_std([r.summary.success_rate for r in done]),
+               _mean_std([_reward_per_step(r) for r in done], 3),
+               _mean_std([float(r.summary.d_ev) for r in done], 1),
+               _mean_std([float(r.summary.d_ex) for r in done], 1)]
+        lines.append("| " + " | ".join(row) + " |")
+    lines += ["", f"![learning curves]({study.name}.png)", ""]
+    return "\n".join(lines)
+
+
+def _has_success_flag(env: Any) -> bool:
+    """Whether ``env`` reports ``success`` in its infos (the project's worlds do, mpe2's do not)."""
+    from sb3_br.common.vec_env import as_team_env
+
+    team_env = as_team_env(env)
+    team_env.reset(seed=0)
+    rng = np.random.default_rng(0)
+    actions = {a: rng.uniform(-1, 1, (team_env.num_envs, d)).astype(np.float32)
+               for a, d in zip(team_env.agents, team_env.action_dims)}
+    return "success" in team_env.step(actions).infos.get(team_env.agents[0], {})
+
+
+def random_baselines(study: Study, specs: list[RunSpec], records: pathlib.Path) -> None:
+    """Measure the random team's return once per setting (its evaluation env, seed 0's goals) into
+    ``{records}/{setting}/random.json``, unless it is there with the same env settings."""
+    for setting in study.settings:
+        cfg = next(s.cfg for s in specs if s.setting == setting.name)
+        _, eval_env, resolved = make_envs(cfg, seed=0)
+        settings = json.loads(json.dumps({"env_key": cfg.env_key, "env_id": cfg.env_id, "eval": resolved["eval"]}))
+        path = records / setting.name / RANDOM_FILE
+        if path.is_file():
+            stored = json.loads(path.read_text()).get("settings")
+            if stored != settings:
+                raise ZooError(f"{path} was measured in other env settings than this study's setting {setting.name!r}; "
+                               "use another --records folder or delete it")
+            continue
+        value = random_team_return(eval_env, RANDOM_EPISODES, seed=EVAL_SEED_OFFSET)
+        write_random_baseline(records, setting.name, value, RANDOM_EPISODES, EVAL_SEED_OFFSET,
+                              success_flag=_has_success_flag(eval_env), settings=settings)
+        print(f"study: random team in {setting.name}: mean team return {value:.3f} ({RANDOM_EPISODES} episodes)")
+
+
+def run_study(opts: StudyOptions) -> dict[str, pathlib.Path]:
+    """Run the study's unrecorded cells, then write its report from the records; returns the files written."""
+    study = load_study(opts.config)
+    specs = plan_study(study, opts)
+    out, records_dir = output_folders(study, opts)
+    budget = study.budget if opts.budget is None else opts.budget
+    records = run_grid(specs, opts.n_jobs, opts.device, opts.report_only, "study",
+                       f", budget {budget:g}, output {out}")
+    if study.report == "benchmark":
+        from sb3_br.zoo.stats import write_benchmark_report
+
+        random_baselines(study, specs, records_dir)
+        runs = {r.path: r.summary for r in records.values()}
+        if not runs:
+            raise ZooError(f"{records_dir}: no recorded run of study {study.name!r} yet: nothing to report")
+        try:
+            written = write_benchmark_report(records_dir, out, runs=runs)
+        except ValueError as exc:  # e.g. no run beats the random team yet: the normalized return is undefined
+            raise ZooError(f"benchmark report of {study.name!r}: {exc}") from None
+    else:
+        from sb3_br.zoo.stats import learning_curves_figure
+
+        table = write_text(out / f"{study.name}.md", study_table(study, specs, records))
+        figure = learning_curves_figure({r.path: r.summary for r in records.values()}, out / f"{study.name}.png")
+        written = {"table": table, "figure": figure}
+    for path in written.values():
+        print(f"Wrote {path}")
+    return written

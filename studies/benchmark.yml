@@ -1,0 +1,27 @@
+# The benchmark: all 8 algorithms on three cooperative settings, 5 seeds each, the same budget
+# for every algorithm and the hyperparameters of the zoo configs (zoo_configs/{algo}.yml, entries
+# EasyCollection-v0, Collection3-v0 and SimpleSpread-v3: the same learner settings in every file).
+# The report is rliable's (interquartile mean with stratified-bootstrap intervals, performance
+# profiles; sb3_br/zoo/stats.py), normalized by a random team measured once per setting.
+#
+#   sb3-br study --config studies/benchmark.yml --records docs/results/benchmark --n-jobs 2
+name: benchmark
+report: benchmark
+seeds: [0, 1, 2, 3, 4]
+budget: 1.0
+settings:
+  # The easy preset of sb3_br/presets.py: 2 agents, fixed goals, goal radius 0.15.
+  - {name: easy, env: EasyCollection-v0}
+  # 3 agents, static goals drawn from the seed, goal radius 0.1, 0.5 arena, 100-step episodes.
+  - {name: collection3, env: Collection3-v0}
+  # mpe2's simple_spread_v3 with continuous actions (no success flag: ranked on the normalized return).
+  - {name: spread, env: SimpleSpread-v3}
+variants:
+  - {name: br_td3-d, algo: br_td3-d}
+  - {name: br_td3-n, algo: br_td3-n}
+  - {name: br_sac-d, algo: br_sac-d}
+  - {name: br_sac-n, algo: br_sac-n}
+  - {name: maddpg, algo: maddpg}
+  - {name: masac, algo: masac}
+  - {name: itd3, algo: itd3}
+  - {name: isac, algo: isac}

@@ -1,0 +1,32 @@
+# Sensitivity of br-TD3-d and MADDPG to one setting at a time: static goals, 3 seeds, everything
+# else at the paper's protocol (zoo entry CooperativeCollectionStatic-v0; budget 1.0 = its
+# 1,000,000 timesteps), 64 worlds per run. The protocol's values: goal radius 0.02, 5 gradient
+# steps per update round, force_scaling 'paper' (Eq. 29 as printed), cost_estimate 'max'
+# (br-TD3 only; 'paper_min' is Eq. 14 as printed), Gaussian exploration noise 0.1.
+#
+#   sb3-br study --config studies/sensitivity.yml --records docs/results/sensitivity --n-jobs 2
+name: sensitivity
+description: >-
+  Each variant changes one setting of the static-goal protocol; the first row of each algorithm is
+  the protocol itself.
+report: table
+seeds: [0, 1, 2]
+budget: 1.0
+n_envs: 64
+settings:
+  - name: static
+    env: CooperativeCollectionStatic-v0
+variants:
+  - {name: br_td3-d, algo: br_td3-d}
+  - {name: br_td3-d.goal_radius=0.05, algo: br_td3-d, env_kwargs: {goal_radius: 0.05}}
+  - {name: br_td3-d.goal_radius=0.1, algo: br_td3-d, env_kwargs: {goal_radius: 0.1}}
+  - {name: br_td3-d.gradient_steps=25, algo: br_td3-d, hyperparams: {gradient_steps: 25}}
+  - {name: br_td3-d.force_scaling=dt, algo: br_td3-d, env_kwargs: {force_scaling: dt}}
+  - {name: br_td3-d.cost_estimate=paper_min, algo: br_td3-d, hyperparams: {cost_estimate: paper_min}}
+  - {name: br_td3-d.noise_std=0.3, algo: br_td3-d, hyperparams: {noise_std: 0.3}}
+  - {name: maddpg, algo: maddpg}
+  - {name: maddpg.goal_radius=0.05, algo: maddpg, env_kwargs: {goal_radius: 0.05}}
+  - {name: maddpg.goal_radius=0.1, algo: maddpg, env_kwargs: {goal_radius: 0.1}}
+  - {name: maddpg.gradient_steps=25, algo: maddpg, hyperparams: {gradient_steps: 25}}
+  - {name: maddpg.force_scaling=dt, algo: maddpg, env_kwargs: {force_scaling: dt}}
+  - {name: maddpg.noise_std=0.3, algo: maddpg, hyperparams: {noise_std: 0.3}}

@@ -1,0 +1,214 @@
+"""``sb3-br study``: study files, their validation, tiny grids end to end, records and both report kinds."""
+
+from __future__ import annotations
+
+import json
+import pathlib
+import shutil
+
+import pytest
+import yaml
+from zoo_helpers import ROOT, call_main
+
+from sb3_br.algos import ALGOS
+from sb3_br.zoo.reproduce import COLUMNS, _differences
+from sb3_br.zoo.schema import algo_parameters
+from sb3_br.zoo.study import StudyOptions, load_study, plan_study
+from sb3_br.zoo.utils import ZooError
+
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
+
+# 200 timesteps of 10-step episodes (budget 0.0002 of the protocol's 1,000,000), an evaluation
+# every 2nd episode: ten evaluations per run, a second or so each.
+TINY_HYPERPARAMS = {"learning_starts": 40, "batch_size": 32, "buffer_size": 500, "gradient_steps": 1,
+                    "eval_every_episodes": 2}
+TINY_ENV = {"max_cycles": 10}
+
+
+def _study(tmp_path: pathlib.Path, **changes: object) -> pathlib.Path:
+    """A tiny study file: 2 variants x 1 setting x 1 seed (keys in ``changes`` replace the defaults)."""
+    study = {
+        "name": "tiny",
+        "seeds": [0],
+        "budget": 0.0002,
+        "hyperparams": TINY_HYPERPARAMS,
+        "settings": [{"name": "static", "env": "CooperativeCollectionStatic-v0", "env_kwargs": TINY_ENV,
+                      "eval_env_kwargs": TINY_ENV}],
+        "variants": [{"name": "br_td3-d", "algo": "br_td3-d"},
+                     {"name": "br_td3-d.noise=0.3", "algo": "br_td3-d", "hyperparams": {"noise_std": 0.3}}],
+        **changes,
+    }
+    path = tmp_path / "tiny.yml"
+    path.write_text(yaml.safe_dump(study, sort_keys=False))
+    return path
+
+
+def _error(argv: list[str], capsys: pytest.CaptureFixture[str]) -> str:
+    code, _, err = call_main(argv, capsys)
+    assert code == 2, err
+    assert len(err.strip().splitlines()) == 1, err
+    return err
+
+
+@pytest.mark.parametrize(
+    ("changes", "expected"),
+    [
+        ({"seed": [0]}, "tiny.yml: unknown key 'seed'; did you mean 'seeds'?"),
+        ({"settings": [{"name": "s", "env": "CooperativeCollection-v0", "env_kwarg": {}}]},
+         "tiny.yml: settings[0] (s): unknown key 'env_kwarg'; did you mean 'env_kwargs'?"),
+        ({"variants": [{"name": "v", "algo": "br_td3-d", "params": {}}]},
+         "tiny.yml: variants[0] (v): unknown key 'params'"),
+        ({"variants": [{"name": "v", "algo": "br_td3-x"}]}, "tiny.yml: variants[0] (v): 'algo': unknown algorithm 'br_td3-x'"),
+        ({"settings": [{"name": "s", "env": "NoSuchEnv-v0"}]}, "settings 's' x variants 'br_td3-d': unknown env id 'NoSuchEnv-v0'"),
+        ({"variants": [{"name": "v", "algo": "maddpg", "hyperparams": {"cost_estimate": "max"}}]},
+         "tiny.yml: variants[0] (v): hyperparams (maddpg): unknown key 'cost_estimate'"),
+        ({"variants": [{"name": "v", "algo": "itd3", "hyperparams": {"gamma": "high"}}]},
+         "tiny.yml: variants[0] (v): hyperparams (itd3): 'gamma' must be a number, got 'high' (str)"),
+        ({"variants": [{"name": "v", "algo": "br_td3-d", "env_kwargs": {"goal_radus": 0.1}}]},
+         "tiny.yml: variants[0] (v): env_kwargs: unknown key 'goal_radus'; did you mean 'goal_radius'?"),
+        ({"variants": [{"name": "v", "algo": "br_td3-n", "hyperparams": {"br_mode": "dyadic"}}]},
+         "variants[0] (v): hyperparams: 'br_mode' is 'nature' in column 'br_td3-n'"),
+        ({"hyperparams": {"n_timesteps": 5}}, "tiny.yml: hyperparams: 'n_timesteps' is set by the study's 'budget' key"),
+        ({"settings": [{"name": "a/b", "env": "CooperativeCollection-v0"}]}, "settings[0]: 'name' must be a folder name"),
+        ({"variants": [{"name": "v", "algo": "maddpg"}, {"name": "v", "algo": "itd3"}]},
+         "tiny.yml: variants: name 'v' is used twice"),
+        ({"report": "plot"}, "tiny.yml: 'report' must be one of table, benchmark"),
+        ({"budget": 1e-6}, "fewer than eval_every_episodes=2: the run would have no evaluation"),
+    ],
+    ids=["top-key", "setting-key", "variant-key", "column", "env-key", "learner-key", "value", "env-kwarg", "column-param",
+         "owned-key", "name", "twice", "report", "no-evaluation"],
+)
+def test_bad_study_files_are_one_line_errors(tmp_path: pathlib.Path, capsys, changes, expected):
+    path = _study(tmp_path, **changes)
+    err = _error(["study", "--config", str(path), "-f", str(tmp_path / "out")], capsys)
+    assert expected in err and str(path) in err
+    assert not (tmp_path / "out").exists()  # refused before anything is written
+
+
+def test_tiny_study_runs_end_to_end_and_resumes_from_its_records(tmp_path: pathlib.Path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    argv = ["study", "--config", str(_study(tmp_path)), "-f", "out"]
+    code, stdout, err = call_main(argv, capsys)
+    assert code == 0, err
+    assert "2 runs (0 finished, skipped; 2 to run" in stdout
+    out = tmp_path / "out"
+    records = sorted((out / "records").glob("static/*/seed_0.json"))
+    assert [p.parent.name for p in records] == ["br_td3-d", "br_td3-d.noise=0.3"]
+    noisy = json.loads(records[1].read_text())
+    assert noisy["label"] == "br_td3-d.noise=0.3" and noisy["settings"]["hyperparams"]["noise_std"] == 0.3
+    assert json.loads(records[0].read_text())["settings"]["hyperparams"]["noise_std"] == 0.1  # the zoo entry's
+    assert noisy["settings"]["hyperparams"]["env_kwargs"] == {"max_cycles": 10, "n_agents": 3, "static_goals": True}
+
+    table = (out / "tiny.md").read_text()
+    assert "| setting | variant | algorithm | runs | success | r | d_ev | d_ex |" in table
+    rows = {line.split("|")[2].strip(): [c.strip() for c in line.split("|")[1:-1]]
+            for line in table.splitlines() if line.startswith("| static |")}
+    assert set(rows) == {"br_td3-d", "br_td3-d.noise=0.3"}
+    for variant, row in rows.items():
+        record = json.loads((out / "records" / "static" / variant / "seed_0.json").read_text())
+        assert row[2:4] == ["br_td3", "1/1"]
+        assert row[4] == f"{record['success_rate']:.2f} ± 0.00" and row[6] == f"{record['d_ev']:.1f} ± 0.0"
+        assert row[5].startswith("−")  # the rewards are negative distances
+    assert (out / "tiny.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+    # The records alone: a second call trains nothing, --report-only writes the same table.
+    shutil.rmtree(out / "runs")
+    code, stdout, err = call_main(argv, capsys)
+    assert code == 0, err
+    assert "2 runs (2 finished, skipped; 0 to run" in stdout and not (out / "runs").exists()
+    assert (out / "tiny.md").read_text() == table
+    (out / "tiny.md").unlink()
+    code, stdout, err = call_main([*argv, "--report-only"], capsys)
+    assert code == 0, err
+    assert (out / "tiny.md").read_text() == table
+
+    # Changing one variant's hyperparameter makes its committed record a one-line error.
+    changed = _study(tmp_path, variants=[{"name": "br_td3-d", "algo": "br_td3-d", "hyperparams": {"gamma": 0.9}}])
+    err = _error(["study", "--config", str(changed), "-f", "out"], capsys)
+    assert "records/static/br_td3-d/seed_0.json was made with other settings" in err and "hyperparams.gamma" in err
+
+
+def test_benchmark_study_reports_iqm_and_measures_the_random_team(tmp_path: pathlib.Path, capsys, monkeypatch):
+    # The benchmark's entries for the easy preset and mpe2's simple_spread (which has no success flag),
+    # two columns, two seeds: 400 and 500 timesteps of 10-step episodes on 8 worlds.
+    monkeypatch.chdir(tmp_path)
+    path = _study(tmp_path, report="benchmark", name="bench", seeds=[0, 1], budget=0.02,
+                  hyperparams={**TINY_HYPERPARAMS, "eval_episodes": 2},
+                  settings=[{"name": "collection", "env": "EasyCollection-v0", "env_kwargs": TINY_ENV,
+                             "eval_env_kwargs": TINY_ENV},
+                            {"name": "spread", "env": "SimpleSpread-v3", "env_kwargs": TINY_ENV,
+                             "eval_env_kwargs": TINY_ENV}],
+                  variants=[{"name": "br_td3-d", "algo": "br_td3-d"}, {"name": "maddpg", "algo": "maddpg"}])
+    code, stdout, err = call_main(["study", "--config", str(path), "-f", "out"], capsys)
+    assert code == 0, err
+    assert "study: random team in collection: mean team return" in stdout and "random team in spread" in stdout
+    out = tmp_path / "out"
+    assert len(list((out / "records").glob("*/*/seed_*.json"))) == 2 * 2 * 2
+    randoms = {st: json.loads((out / "records" / st / "random.json").read_text()) for st in ("collection", "spread")}
+    assert randoms["collection"].get("success_flag", True) is True and randoms["spread"]["success_flag"] is False
+    assert randoms["spread"]["settings"]["env_id"] == "mpe2:simple_spread_v3"
+    report = (out / "benchmark.md").read_text()
+    assert "| algorithm | runs | collection: success | collection: norm. return | spread: success |" in report
+    assert "No success flag in spread" in report
+    rows: dict[str, list[list[str]]] = {}
+    for line in report.splitlines():  # the headline table's row, then the d_ev / d_ex table's
+        if line.startswith(("| br-TD3-d |", "| MADDPG |")):
+            rows.setdefault(line.split("|")[1].strip(), []).append([c.strip() for c in line.split("|")[2:-1]])
+    assert set(rows) == {"br-TD3-d", "MADDPG"}
+    for headline, events in rows.values():  # spread: no success rate and no successful episodes to count
+        assert headline[0] == "4" and headline[3] == "—" and "—" not in (headline[1], headline[2], headline[4])
+        assert events[1] == "—" and events[0] != "—"
+    for name in ("performance_profile.png", "learning_curves.png"):
+        assert (out / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+    # Regenerated from the records alone: the same report, the random team not measured again.
+    stamp = (out / "records" / "spread" / "random.json").stat().st_mtime_ns
+    shutil.rmtree(out / "runs")
+    (out / "benchmark.md").unlink()
+    code, stdout, err = call_main(["study", "--config", str(path), "-f", "out", "--report-only"], capsys)
+    assert code == 0, err
+    assert "random team" not in stdout and "report only: 8 of 8 runs recorded" in stdout
+    assert (out / "benchmark.md").read_text() == report
+    assert (out / "records" / "spread" / "random.json").stat().st_mtime_ns == stamp
+
+
+def test_the_shipped_study_files_plan_every_cell():
+    opts = StudyOptions(config="", out="unused")
+    sensitivity = load_study(ROOT / "studies" / "sensitivity.yml")
+    specs = plan_study(sensitivity, opts)
+    assert {s.seed for s in specs} == {0, 1, 2} and len(sensitivity.settings) == 1
+    assert {s.column.algo for s in specs} == {"br_td3", "maddpg"}
+    for spec in specs:  # the rest at the protocol: 1,000,000 timesteps, 64 worlds, static goals
+        assert spec.cfg.n_timesteps == 1_000_000 and spec.cfg.n_envs == 64 and spec.cfg.env_kwargs["static_goals"]
+    by_variant = {s.column.label: s.cfg for s in specs}
+    for name, cfg in by_variant.items():  # each variant changes one thing of its column's protocol run
+        base = by_variant[name.split(".")[0]].hyperparams
+        assert len(_differences(base, cfg.hyperparams)) == (0 if name in COLUMNS else 1), name
+    assert {cfg.env_kwargs.get("goal_radius", 0.02) for cfg in by_variant.values()} == {0.02, 0.05, 0.1}
+    assert {cfg.hyperparams["gradient_steps"] for cfg in by_variant.values()} == {5, 25}
+    assert {cfg.env_kwargs.get("force_scaling", "paper") for cfg in by_variant.values()} == {"paper", "dt"}
+    assert {cfg.hyperparams["noise_std"] for cfg in by_variant.values()} == {0.1, 0.3}
+    assert {cfg.hyperparams.get("cost_estimate", "max") for n, cfg in by_variant.items() if n.startswith("br")} \
+        == {"max", "paper_min"}
+
+    benchmark = load_study(ROOT / "studies" / "benchmark.yml")
+    specs = plan_study(benchmark, opts)
+    assert benchmark.report == "benchmark" and {s.seed for s in specs} == set(range(5))
+    assert {v.column.label for v in benchmark.variants} == set(COLUMNS) and len(COLUMNS) == len(ALGOS) + 2
+    assert [s.env_key for s in benchmark.settings] == ["EasyCollection-v0", "Collection3-v0", "SimpleSpread-v3"]
+    for setting in benchmark.settings:  # one budget for every algorithm, shared learner settings alike
+        cfgs = [s.cfg for s in specs if s.setting == setting.name]
+        assert len({c.n_timesteps for c in cfgs}) == 1 and len({c.n_envs for c in cfgs}) == 1
+        for key in ("learning_rate", "batch_size", "gradient_steps", "train_freq", "buffer_size", "gamma", "tau"):
+            assert len({json.dumps(c.hyperparams[key]) for c in cfgs}) == 1, (setting.name, key)
+
+    ablation = load_study(ROOT / "studies" / "ablation.yml")
+    assert [v.column.label for v in ablation.variants] == ["br_td3-d", "br_td3-d.no_native_critic",
+                                                           "br_td3-d.no_best_response", "itd3"]
+    assert [s.env_key for s in ablation.settings] == ["Collection3-v0"] and ablation.seeds == list(range(5))
+    switches = {"use_native_critic", "use_best_response"}
+    if switches <= set(algo_parameters(ALGOS["br_td3"])):
+        assert len(plan_study(ablation, opts)) == 4 * 5
+    else:  # the learner does not take the switches yet: the schema names the first one it refuses
+        with pytest.raises(ZooError, match="unknown key 'use_native_critic'"):
+            plan_study(ablation, opts)
