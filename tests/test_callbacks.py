@@ -47,10 +47,9 @@ def test_evaluations_npz_per_agent_with_d_ev_and_d_ex(tmp_path):
     seen_d_ex = []
 
     class Spy(TeamEvalCallback):
-        def evaluate(self) -> bool:
-            out = super().evaluate()
-            seen_d_ex.append(self.n_exploration_successes)
-            return out
+        def _after_evaluation(self) -> bool:
+            seen_d_ex.append(self.n_exploration_successes)  # one world: one episode per step at most
+            return super()._after_evaluation()
 
     cb = Spy(eval_env(), n_eval_episodes=3, eval_freq=0, eval_every_episodes=2, log_path=tmp_path,
              best_model_save_path=tmp_path, eval_seed=1, verbose=0, callback_after_eval=after)

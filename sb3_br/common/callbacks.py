@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback, EventCallback
 
-from sb3_br.common.evaluation import TeamEvaluation, evaluate_team
+from sb3_br.common.evaluation import TeamEvaluation, evaluate_team_batched
 from sb3_br.common.utils import atomic_write
 from sb3_br.common.vec_env import MultiAgentVecEnv, as_team_env
 
@@ -33,18 +33,25 @@ class TeamEvalCallback(EventCallback):
     :param eval_freq: evaluate every ``eval_freq`` calls (one call per joint step of all worlds,
         as SB3 counts); ``<= 0`` disables this trigger
     :param eval_every_episodes: evaluate after every ``k``-th finished exploration episode
-        (summed over worlds; when several finish at once, at most one evaluation); ``<= 0`` disables
+        (summed over worlds); when several multiples of ``k`` are crossed in one step (B worlds
+        finishing together), every one of those evaluations is played (side by side, each with
+        its own seed) and recorded as its own entry; ``<= 0`` disables
     :param log_path: folder of ``evaluations.npz`` (``None``: not written)
     :param best_model_save_path: folder of ``best_model.zip`` (``None``: not saved)
     :param deterministic: greedy actions
-    :param eval_seed: seed of the evaluation env's first reset; later evaluations continue its
-        random stream, so that each one sees new starts (and new goals when they are random)
+    :param eval_seed: evaluation e (0-based) resets its world with seed ``eval_seed + e``, so each
+        one sees new starts (and new goals when they are random) and the result of an evaluation
+        does not depend on how many were played together (``None``: unseeded)
     :param verbose: 1 prints one line per evaluation
 
     ``evaluations.npz`` holds ``timesteps`` (E,), ``results`` (E, n_eval_episodes, N) return of
-    each agent, ``ep_lengths`` and ``successes`` (E, n_eval_episodes), ``episodes`` (E,) exploration
-    episodes so far, ``d_ex`` (E,) successful exploration episodes so far, ``d_ev`` (E,) successful
-    evaluation episodes so far, and ``agents`` (N,) names.
+    each agent, ``ep_lengths`` and ``successes`` (E, n_eval_episodes), ``episodes`` (E,) the
+    exploration-episode count each evaluation fell due at, ``d_ex`` (E,) successful exploration
+    episodes up to that count, ``d_ev`` (E,) successful evaluation episodes so far, and ``agents``
+    (N,) names.
+
+    With an ``envs.make_vec`` evaluation env of M worlds, up to M due evaluations are played at
+    once (``evaluate_team_batched``); give it ``ceil(B / k)`` worlds for B training worlds.
     """
 
     def __init__(
@@ -103,35 +110,74 @@ class TeamEvalCallback(EventCallback):
             self.callback_on_new_best.init_callback(self.model)
         self._pending_successes = 0
 
-    def _episodes_this_step(self) -> tuple[int, int]:
-        """(finished, successful) exploration episodes of the current joint step.
+    def _episodes_this_step(self) -> tuple[np.ndarray, np.ndarray]:
+        """Success flags of the exploration episodes that finished in the current joint step, in
+        world order, and the successes counted before this step.
 
         The team calls ``on_step`` before its own episode bookkeeping (SB3's order, which
         ``StopTrainingOnMaxEpisodes`` relies on too), so this step's episodes are read from the
         loop's ``step`` rather than from the team's counters.
         """
+        before = int(getattr(self.model, "n_success_episodes", 0))
         step = self.locals.get("step")
         if step is None or not hasattr(step, "dones"):
-            return 0, 0
+            return np.zeros(0, dtype=bool), before
         dones = np.asarray(step.dones, dtype=bool)
         success = np.asarray(getattr(step, "success", np.zeros_like(dones)), dtype=bool)
-        return int(dones.sum()), int((dones & success).sum())
+        return success[dones], before
 
     def _on_step(self) -> bool:
-        finished, successes = self._episodes_this_step()
-        self._pending_successes = successes
+        finished, successes_before = self._episodes_this_step()
+        self._pending_successes = int(finished.sum())
         before = self.n_exploration_episodes
-        self.n_exploration_episodes += finished
-        due = self.eval_freq > 0 and self.n_calls % self.eval_freq == 0
+        self.n_exploration_episodes += len(finished)
+        # Every evaluation that falls due in this step is played, however many: with B worlds, B
+        # episodes can end in one step and cross several multiples of k at once. Evaluation j
+        # falls due at exploration episode c_j, after the first c_j - before episodes of this
+        # step (world order): its d_ex counts the successes among those.
+        due: list[tuple[int, int]] = []
         k = self.eval_every_episodes
-        if k > 0 and self.n_exploration_episodes // k > before // k:
-            due = True
-        return self.evaluate() if due else True
+        if k > 0:
+            cum = np.concatenate([[0], np.cumsum(finished)])
+            for count in range((before // k + 1) * k, self.n_exploration_episodes + 1, k):
+                due.append((count, successes_before + int(cum[count - before])))
+        if not due and self.eval_freq > 0 and self.n_calls % self.eval_freq == 0:
+            due.append((self.n_exploration_episodes, self.n_exploration_successes))
+        return self._evaluate_due(due) if due else True
 
     def evaluate(self) -> bool:
         """Run one evaluation now; returns False when a child callback asks to stop training."""
-        seed = self.eval_seed if self.n_evaluations == 0 else None
-        result = evaluate_team(self.model, self.eval_env, self.n_eval_episodes, self.deterministic, seed=seed)
+        return self._evaluate_due([(self.n_exploration_episodes, self.n_exploration_successes)])
+
+    def evaluation_seed(self, index: int) -> int | None:
+        """Reset seed of evaluation ``index`` (0-based): ``eval_seed + index``, or ``None`` unseeded.
+
+        Each evaluation owns its seed (rather than continuing the previous one's stream), so the
+        evaluations that fall due together can be played side by side in a batched env and give
+        what they would have given one after another.
+        """
+        return None if self.eval_seed is None else int(self.eval_seed) + index
+
+    def _evaluate_due(self, due: list[tuple[int, int]]) -> bool:
+        """Play the evaluations ``due`` (exploration-episode count and ``d_ex`` at which each fell
+        due) together, then record them one by one, in order; False stops training."""
+        seeds = [self.evaluation_seed(self.n_evaluations + j) for j in range(len(due))]
+        results = evaluate_team_batched(self.model, self.eval_env, seeds, self.n_eval_episodes, self.deterministic)
+        continue_training, improved = True, False
+        for (episodes, d_ex), result in zip(due, results):
+            new_best, continue_training = self._record(result, episodes, d_ex)
+            improved |= new_best
+            if not continue_training:
+                break
+        if self.log_path is not None:
+            self._write_evaluations()
+        # The model is the same for every evaluation of this step: one save covers them all.
+        if improved and self.best_model_save_path is not None:
+            self.model.save(os.path.join(self.best_model_save_path, "best_model"))
+        return continue_training
+
+    def _record(self, result: TeamEvaluation, episodes: int, d_ex: int) -> tuple[bool, bool]:
+        """Count, log and check one evaluation; returns (new best, continue training)."""
         self.last_evaluation = result
         self.n_eval_successes += int(result.successes.sum())
         history = self._history
@@ -139,18 +185,16 @@ class TeamEvalCallback(EventCallback):
         history["results"].append(result.episode_rewards)
         history["ep_lengths"].append(result.episode_lengths)
         history["successes"].append(result.successes)
-        history["episodes"].append(self.n_exploration_episodes)
-        history["d_ex"].append(self.n_exploration_successes)
+        history["episodes"].append(episodes)
+        history["d_ex"].append(d_ex)
         history["d_ev"].append(self.n_eval_successes)
-        if self.log_path is not None:
-            self._write_evaluations()
 
         mean_reward = result.mean_reward
         self.last_mean_reward = mean_reward
         if self.verbose >= 1:
             print(
-                f"Eval num_timesteps={self.num_timesteps}, episodes={self.n_exploration_episodes}: {result.summary()} | "
-                f"d_ev {self.n_eval_successes} | d_ex {self.n_exploration_successes}"
+                f"Eval num_timesteps={self.num_timesteps}, episodes={episodes}: {result.summary()} | "
+                f"d_ev {self.n_eval_successes} | d_ex {d_ex}"
             )
         log = self.logger
         log.record("eval/mean_reward", mean_reward)
@@ -160,22 +204,25 @@ class TeamEvalCallback(EventCallback):
         for name, value in zip(result.agents, result.episode_rewards.mean(axis=0)):
             log.record(f"eval/{name}/mean_reward", float(value))
         log.record("eval/n_eval_successes", self.n_eval_successes)
-        log.record("eval/n_exploration_successes", self.n_exploration_successes)
+        log.record("eval/n_exploration_successes", d_ex)
         log.record("time/total_timesteps", self.num_timesteps, exclude="tensorboard")
         log.dump(self.num_timesteps)
 
-        continue_training = True
+        continue_training, new_best = True, False
         if mean_reward > self.best_mean_reward:
             if self.verbose >= 1:
                 print("New best mean reward!")
-            if self.best_model_save_path is not None:
-                self.model.save(os.path.join(self.best_model_save_path, "best_model"))
+            new_best = True
             self.best_mean_reward = float(mean_reward)
             if self.callback_on_new_best is not None:
                 continue_training = self.callback_on_new_best.on_step()
         if self.callback is not None:
             continue_training = continue_training and self._on_event()
-        return continue_training
+        return new_best, continue_training and self._after_evaluation()
+
+    def _after_evaluation(self) -> bool:
+        """Hook after each recorded evaluation (the Optuna callback reports and prunes here)."""
+        return True
 
     def evaluations(self) -> dict[str, np.ndarray]:
         """The evaluation history as the arrays written to ``evaluations.npz``."""

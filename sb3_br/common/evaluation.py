@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
@@ -136,3 +137,82 @@ def evaluate_team(
         successes=np.asarray(successes, dtype=bool),
         agents=list(team_env.agents),
     )
+
+
+def evaluate_team_batched(
+    model: TeamPolicy,
+    env: Any,
+    seeds: Sequence[int | None],
+    n_eval_episodes: int = 1,
+    deterministic: bool = True,
+) -> list[TeamEvaluation]:
+    """Play ``len(seeds)`` independent evaluations side by side, evaluation k in its own world.
+
+    Evaluation k resets its world with ``seeds[k]`` and plays ``n_eval_episodes`` episodes there,
+    one after another (automatic resets continue that world's stream), exactly as
+    ``evaluate_team(model, one_world_env, n_eval_episodes, seed=seeds[k])`` would: every world of
+    an ``envs.make_vec`` batch draws from its own generator, so the worlds do not interact. An env
+    that cannot seed its worlds one by one (``accepts_world_seeds`` unset, e.g. SuperSuit copies of
+    an external env) plays the evaluations one after another in its first world instead; a batch
+    with fewer worlds than evaluations plays them in chunks.
+
+    :param model: a team (or :class:`RandomTeam`)
+    :param env: the evaluation env (or :class:`MultiAgentVecEnv`)
+    :param seeds: one reset seed per evaluation (``None``: continue the world's stream)
+    :param n_eval_episodes: episodes per evaluation
+    :param deterministic: greedy actions
+    :return: one :class:`TeamEvaluation` per seed, in order
+    """
+    if n_eval_episodes < 1:
+        raise ValueError(f"n_eval_episodes must be at least 1, got {n_eval_episodes}.")
+    team_env = as_team_env(env)
+    seeds = list(seeds)
+    if any(s is None for s in seeds) and not all(s is None for s in seeds):
+        raise ValueError(f"seeds must be all integers or all None, got {seeds}.")
+    per_world = bool(getattr(team_env.source, "accepts_world_seeds", False))
+    chunk = team_env.num_envs if per_world else 1
+    results: list[TeamEvaluation] = []
+    for start in range(0, len(seeds), chunk):
+        part = seeds[start : start + chunk]
+        if per_world and part[0] is not None:
+            # Worlds beyond this chunk play too (the batch steps as one) but are never read.
+            spare = [int(part[-1]) + 1 + j for j in range(team_env.num_envs - len(part))]
+            obs = team_env.reset(seed=[*part, *spare])
+        else:
+            obs = team_env.reset(seed=part[0])
+        results.extend(_play_worlds(model, team_env, obs, len(part), n_eval_episodes, deterministic))
+    return results
+
+
+def _play_worlds(
+    model: TeamPolicy, team_env: Any, obs: dict[str, np.ndarray], n_worlds: int, n_episodes: int,
+    deterministic: bool,
+) -> list[TeamEvaluation]:
+    """``n_episodes`` episodes in each of the first ``n_worlds`` worlds, from the observations ``obs``."""
+    n_agents = team_env.n_agents
+    ep_rewards = np.zeros((team_env.num_envs, n_agents))
+    ep_lengths = np.zeros(team_env.num_envs, dtype=int)
+    rewards: list[list[np.ndarray]] = [[] for _ in range(n_worlds)]
+    lengths: list[list[int]] = [[] for _ in range(n_worlds)]
+    successes: list[list[bool]] = [[] for _ in range(n_worlds)]
+    while any(len(lengths[b]) < n_episodes for b in range(n_worlds)):
+        step = team_env.step(model.predict_normalized(obs, deterministic=deterministic))
+        ep_rewards += step.joint_reward
+        ep_lengths += 1
+        for b in np.flatnonzero(step.dones):
+            if b < n_worlds and len(lengths[b]) < n_episodes:
+                rewards[b].append(ep_rewards[b].copy())
+                lengths[b].append(int(ep_lengths[b]))
+                successes[b].append(bool(step.success[b]))
+            ep_rewards[b] = 0.0
+            ep_lengths[b] = 0
+        obs = step.observations
+    return [
+        TeamEvaluation(
+            episode_rewards=np.asarray(rewards[b], dtype=np.float64).reshape(-1, n_agents),
+            episode_lengths=np.asarray(lengths[b], dtype=np.int64),
+            successes=np.asarray(successes[b], dtype=bool),
+            agents=list(team_env.agents),
+        )
+        for b in range(n_worlds)
+    ]

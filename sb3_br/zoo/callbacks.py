@@ -28,11 +28,10 @@ class TrialEvalCallback(TeamEvalCallback):
         self.trial = trial
         self.is_pruned = False
 
-    def evaluate(self) -> bool:
-        """Evaluate, report the mean reward at this evaluation's index, prune if Optuna says so."""
-        continue_training = super().evaluate()
+    def _after_evaluation(self) -> bool:
+        """Report this evaluation's mean reward at its index; stop when Optuna prunes the trial."""
         self.trial.report(self.last_mean_reward, self.n_evaluations)
         if self.trial.should_prune():
             self.is_pruned = True
             return False
-        return continue_training
+        return True

@@ -152,10 +152,20 @@ class ExperimentManager:
         self.save_path: pathlib.Path | None = None
 
     # ------------------------------------------------------------------ setup
+    def n_eval_envs(self) -> int:
+        """Worlds of the evaluation env: enough to play side by side every evaluation that can fall
+        due in one step (B training worlds end at most B episodes at once, crossing at most
+        ``ceil(B / k)`` multiples of ``eval_every_episodes``); external envs, which cannot seed
+        their copies one by one, evaluate one after another in one world."""
+        every, n_envs = self.schedule.eval_every_episodes, int(self.cfg.n_envs)
+        if every <= 0 or ":" in str(self.cfg.env_id):
+            return self.opts.n_eval_envs
+        return max(self.opts.n_eval_envs, -(-n_envs // every))
+
     def setup(self) -> tuple[TeamAlgorithm, Any]:
         """Build the envs and the team (may raise ``ZooError``), then create and fill the run folder."""
         cfg, opts = self.cfg, self.opts
-        train_env, eval_env, resolved_env = make_envs(cfg, self.seed, n_eval_envs=opts.n_eval_envs)
+        train_env, eval_env, resolved_env = make_envs(cfg, self.seed, n_eval_envs=self.n_eval_envs())
         tb = os.path.join(opts.tensorboard_log, cfg.env_key) if opts.tensorboard_log else None
         model = make_model(cfg, train_env, seed=self.seed, verbose=opts.verbose, device=opts.device, tensorboard_log=tb)
         # Only now, with every input validated, does anything touch the disk.
