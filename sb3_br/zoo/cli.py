@@ -58,7 +58,8 @@ def _train_parser(sub: Any) -> None:
     p.add_argument("--n-eval-envs", type=int, default=1, help="worlds of the evaluation env")
     p.add_argument("--save-freq", type=int, default=-1, help="checkpoint every n timesteps (<= 0: none)")
     p.add_argument("--log-interval", type=int, default=-1, help="dump logs every n episodes (-1: default)")
-    p.add_argument("--num-threads", type=int, default=-1, help="torch threads (-1: default)")
+    p.add_argument("--threads", "--num-threads", dest="num_threads", type=int, default=-1,
+                   help="torch threads of this run (-1: torch's default; reproduce and -optimize --n-jobs > 1 use 1 per process)")
     p.add_argument("--device", default="auto", help="torch device (cpu, cuda, auto)")
     p.add_argument("--verbose", type=int, default=1, help="0: quiet, 1: info")
     p.add_argument("-P", "--progress", action="store_true", help="show a progress bar")
