@@ -1,0 +1,138 @@
+"""Wall time of one run of the paper's protocol, end to end, and where it goes.
+
+Each run goes through the code of ``sb3-br train`` (``ExperimentManager`` on the zoo's protocol
+config ``CooperativeCollection-v0``: collection, update rounds every 5th episode, one greedy
+evaluation after every 10th episode), with ``n_timesteps`` scaled by ``--budget``. Timers around
+the team's ``train_agents`` (gradient steps) and the evaluation callback's ``_evaluate_due``
+(evaluation) split the wall time; the rest is collection (acting, env steps, storing) and
+bookkeeping. Every algorithm runs with its fused networks (``fused=True``, the default) and with
+the separate SB3 networks (``fused=False``), at 1 and at 64 worlds, in one process, one torch
+thread, interleaved so that the machine's drift hits both alike.
+
+    .venv/bin/python benchmarks/protocol_run.py                  # budget 0.1, ~10 minutes
+    .venv/bin/python benchmarks/protocol_run.py --budget 0.02 --algos br_td3-d --n-envs 64
+
+The last lines extrapolate to the full protocol (budget 1) and to the Table 1 grid (96 runs on
+two processes): gradient steps and evaluations scale linearly with the budget.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import pathlib
+import statistics
+import tempfile
+import time
+from collections.abc import Iterator
+from typing import Any
+
+import torch as th
+
+from sb3_br.common.callbacks import TeamEvalCallback
+from sb3_br.common.team import TeamAlgorithm
+from sb3_br.zoo.config import load_run_config
+from sb3_br.zoo.exp_manager import ExperimentManager, TrainOptions
+from sb3_br.zoo.reproduce import resolve_column
+
+ENV_KEY = "CooperativeCollection-v0"
+
+
+class Split:
+    """Seconds spent in gradient steps and in evaluation during one run."""
+
+    def __init__(self) -> None:
+        self.gradient = 0.0
+        self.evaluation = 0.0
+
+
+@contextlib.contextmanager
+def timed(split: Split) -> Iterator[None]:
+    """Wrap the team's training rounds and the callback's evaluations with timers (restored after)."""
+    train, evaluate = TeamAlgorithm.train_agents, TeamEvalCallback._evaluate_due
+
+    def timed_train(self: TeamAlgorithm, *args: Any, **kwargs: Any) -> Any:
+        start = time.perf_counter()
+        try:
+            return train(self, *args, **kwargs)
+        finally:
+            split.gradient += time.perf_counter() - start
+
+    def timed_evaluate(self: TeamEvalCallback, *args: Any, **kwargs: Any) -> Any:
+        start = time.perf_counter()
+        try:
+            return evaluate(self, *args, **kwargs)
+        finally:
+            split.evaluation += time.perf_counter() - start
+
+    TeamAlgorithm.train_agents = timed_train  # type: ignore[method-assign]
+    TeamEvalCallback._evaluate_due = timed_evaluate  # type: ignore[method-assign]
+    try:
+        yield
+    finally:
+        TeamAlgorithm.train_agents = train  # type: ignore[method-assign]
+        TeamEvalCallback._evaluate_due = evaluate  # type: ignore[method-assign]
+
+
+def one_run(label: str, n_envs: int, budget: float, fused: bool, seed: int = 0) -> dict[str, float]:
+    """Train one protocol run; returns wall time, its split and the run's counts."""
+    column = resolve_column(label)
+    params = dict(column.params)
+    if column.algo not in ("itd3", "isac"):  # the independent learners are plain SB3: no fused path
+        params["policy_kwargs"] = f"dict(net_arch=[64, 64], fused={fused})"
+    cfg = load_run_config(column.algo, ENV_KEY, hyperparams=params)
+    cfg.hyperparams["n_timesteps"] = max(1, round(cfg.n_timesteps * budget))
+    cfg.hyperparams["n_envs"] = n_envs
+    split = Split()
+    with tempfile.TemporaryDirectory() as tmp, timed(split):
+        opts = TrainOptions(seed=seed, save_path=str(pathlib.Path(tmp, "run")), verbose=0)
+        start = time.perf_counter()
+        result = ExperimentManager(cfg, opts).run()
+        wall = time.perf_counter() - start
+    n_evals = 0 if result.eval_callback is None else result.eval_callback.n_evaluations
+    steps = sum(learner._n_updates for learner in result.model.agents.values()) / result.model.n_agents
+    return {"wall": wall, "gradient": split.gradient, "evaluation": split.evaluation,
+            "collection": wall - split.gradient - split.evaluation, "evaluations": n_evals, "grad_steps": steps}
+
+
+def main() -> None:
+    """Run the grid of (algorithm, worlds, fused) once each (``--repeats`` times) and print the table."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--budget", type=float, default=0.1, help="fraction of the protocol's 1,000,000 timesteps")
+    parser.add_argument("--algos", nargs="+", default=["br_td3-d", "br_sac-d", "maddpg"], help="Table 1 labels")
+    parser.add_argument("--n-envs", nargs="+", type=int, default=[1, 64], help="worlds stepped together")
+    parser.add_argument("--repeats", type=int, default=1, help="runs of each cell (medians are printed)")
+    args = parser.parse_args()
+    th.set_num_threads(1)
+    cells = [(a, b, f) for a in args.algos for b in args.n_envs for f in (True, False)]
+    runs: dict[tuple[str, int, bool], list[dict[str, float]]] = {c: [] for c in cells}
+    one_run(cells[0][0], cells[0][1], 0.001, fused=cells[0][2])  # warm-up: imports and first allocations
+    for _ in range(args.repeats):
+        for cell in cells:  # fused and separate alternate: drift hits both
+            runs[cell].append(one_run(*cell[:2], args.budget, fused=cell[2]))
+            r = runs[cell][-1]
+            print(f"  ran {cell[0]:<9} n_envs={cell[1]:<3} fused={cell[2]!s:<5} {r['wall']:7.1f} s", flush=True)
+
+    def med(cell: tuple[str, int, bool], key: str) -> float:
+        return statistics.median(r[key] for r in runs[cell])
+
+    print(f"\nOne protocol run at budget {args.budget:g} ({round(1e6 * args.budget):,} timesteps), torch "
+          f"{th.__version__}, 1 thread, median of {args.repeats}:")
+    print(f"{'algorithm':<10} {'worlds':>6} {'networks':<9} {'wall s':>8} {'collect':>8} {'gradient':>9} "
+          f"{'eval':>7} {'evals':>6} {'steps/agent':>11} {'x separate':>10}")
+    for a, b, f in cells:
+        cell = (a, b, f)
+        speedup = med((a, b, False), "wall") / med(cell, "wall")
+        print(f"{a:<10} {b:>6} {'fused' if f else 'separate':<9} {med(cell, 'wall'):8.1f} "
+              f"{med(cell, 'collection'):8.1f} {med(cell, 'gradient'):9.1f} {med(cell, 'evaluation'):7.1f} "
+              f"{med(cell, 'evaluations'):6.0f} {med(cell, 'grad_steps'):11.0f} {speedup:10.2f}")
+    print("\nExtrapolated to the full protocol (x 1 / budget):")
+    for a, b, f in cells:
+        if f:
+            full = med((a, b, True), "wall") / args.budget
+            print(f"  {a:<10} n_envs={b:<3} fused: {full:6.0f} s per run; Table 1 grid (96 runs, 2 processes) "
+                  f"~{96 * full / 2 / 3600:.1f} h if every column cost this much")
+
+
+if __name__ == "__main__":
+    main()
