@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 
-from envs.core import WORLD_KEYS, ParticleWorld, WorldConfig
+from envs.core import WORLD_KEYS, ParticleWorld, WorldConfig, as_real_array
 from envs.raster import draw_frame
 
 # Actions a hair outside [-1, 1] are float32 rounding (e.g. of a rescaled tanh output), not a bug
@@ -102,8 +102,10 @@ class ParticleEnvBase:
     def _stack_actions(self, actions: Mapping[str, Any], shape: tuple[int, ...]) -> np.ndarray:
         """Check a dict agent -> action of ``shape`` and return the forces (B, N, 2), clipped to [-1, 1].
 
-        Raises ``ValueError`` for a non-dict, a missing or unknown agent, a wrong shape, NaN/inf
-        or a value outside [-1, 1] beyond :data:`ACTION_TOLERANCE`, naming the agent.
+        Raises ``ValueError`` for a non-dict, a missing or unknown agent, anything but ints and
+        floats (strings, bools, complex numbers, objects), a wrong shape, NaN/inf or a value
+        outside [-1, 1] beyond :data:`ACTION_TOLERANCE`, naming the agent; nothing is stepped then.
+        Within the tolerance the action is clipped: the step is exactly the clipped action's.
         """
         if not isinstance(actions, Mapping):
             raise ValueError(f"actions must be a dict agent -> action, got {type(actions).__name__}")
@@ -114,10 +116,8 @@ class ParticleEnvBase:
             raise ValueError(f"{what}; expected exactly the keys {self.possible_agents}")
         out = self._action_buffer.transpose(2, 1, 0)  # (B, N, 2) view, made here (see ParticleWorld.pos)
         for i, agent in enumerate(self.possible_agents):
-            try:
-                arr = np.asarray(actions[agent], dtype=np.float64)
-            except (TypeError, ValueError) as exc:
-                raise ValueError(f"action of {agent} must be numeric, got {actions[agent]!r}") from exc
+            # Ints and floats only: numpy would read "0.5", True or a complex number as a force.
+            arr = as_real_array(f"action of {agent}", actions[agent])
             if arr.shape != shape:
                 raise ValueError(f"action of {agent} must have shape {shape}, got {arr.shape}")
             out[:, i, :] = arr.reshape(-1, 2)

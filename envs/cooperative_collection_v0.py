@@ -40,9 +40,15 @@ cooperative_collection_v0.parallel_env(n_agents=3, max_cycles=200, static_goals=
     collision_cost=1.0, arena_size=1.0, force_scaling="paper", observe_visited=False, render_mode=None)
 ```
 
-`force_scaling="dt"` uses `v' = damping·v + dt·a/m` instead of Eq. 29 as printed. Actions outside
-[-1, 1] (beyond float32 rounding), NaN or of the wrong shape raise `ValueError`; they are never
-silently clipped.
+`force_scaling="dt"` uses `v' = damping·v + dt·a/m` instead of Eq. 29 as printed. The real settings
+lie in [1e-6, 1e6] (`agent_diameter` and `collision_cost` may be 0, `max_speed` may be `inf`,
+`damping` lies in [0, 1]); anything else is a `ValueError` naming the setting.
+
+Actions: a dict with exactly one entry per agent, each ints or floats of shape (2,). An action at
+most `envs._common.ACTION_TOLERANCE` (1e-5) outside [-1, 1] is float32 rounding and is clipped
+(the step is exactly that of the clipped action); anything further out, NaN/inf, another shape or
+dtype (strings, bools, complex), a missing or an unknown agent raise a one-line `ValueError`
+naming the agent, and nothing moves.
 """
 
 from __future__ import annotations

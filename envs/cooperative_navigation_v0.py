@@ -35,6 +35,9 @@ cooperative_navigation_v0.parallel_env(n_agents=3, max_cycles=200, static_goals=
     goal_radius=0.02, dt=0.02, damping=0.9, mass=1.0, max_speed=1.0, agent_diameter=0.05,
     collision_cost=1.0, arena_size=1.0, force_scaling="paper", observe_visited=False, render_mode=None)
 ```
+
+The ranges of the settings and the rules for actions (clipped within 1e-5 of [-1, 1], refused
+beyond it) are those of cooperative collection.
 """
 
 from __future__ import annotations

@@ -31,6 +31,7 @@ One step, in this order (the state is float64 so that hand-computed numbers matc
 
 from __future__ import annotations
 
+import math
 import numbers
 from collections.abc import Sequence
 from dataclasses import dataclass, fields
@@ -47,23 +48,62 @@ _STATIC_GOALS_KEY = 0x60A15
 # Pairs are pushed apart to this multiple of the diameter, so that rounding never leaves a
 # resolved pair a hair's breadth inside the collision distance.
 _SEPARATION_SLACK = 1.0 + 1e-9
+# Every length, time, mass and speed of a world, and every coordinate given to it, lies within
+# [1 / MAX_MAGNITUDE, MAX_MAGNITUDE] (SI units; lengths and costs may also be 0). That is far
+# beyond any sensible world, and inside it no step can overflow: squared distances stay far below
+# float64's range and observations within float32's, and no speed limit underflows to 0 / 0.
+MAX_MAGNITUDE = 1e6
 
 
 def _positive_int(name: str, value: Any) -> int:
-    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < 1:
-        raise ValueError(f"{name} must be a positive integer (>= 1), got {value!r}")
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Integral) or value < 1:
+        raise ValueError(f"{name} must be a positive integer (>= 1), got {_short(value)}")
     return int(value)
 
 
-def _real(name: str, value: Any, *, low: float, inclusive: bool, high: float = np.inf) -> float:
-    """Check that ``value`` is a real number in ``[low, high]`` (``(low, high]`` when not inclusive)."""
-    if isinstance(value, bool) or not isinstance(value, numbers.Real) or np.isnan(value):
-        raise ValueError(f"{name} must be a real number, got {value!r}")
-    ok = (value >= low if inclusive else value > low) and value <= high
-    if not ok:
-        bracket = "[" if inclusive else "("
-        raise ValueError(f"{name} must be in {bracket}{low}, {high}], got {value!r}")
-    return float(value)
+def _real(name: str, value: Any, *, low: float, high: float = MAX_MAGNITUDE, allow_inf: bool = False) -> float:
+    """``value`` as a float in ``[low, high]`` (or ``inf`` when ``allow_inf``), else ``ValueError`` naming ``name``."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
+        raise ValueError(f"{name} must be a real number, got {_short(value)}")
+    try:
+        number = float(value)
+    except OverflowError:  # an int beyond float64: out of range whatever the bounds (and not inf)
+        number = math.nan
+    else:
+        if math.isnan(number):
+            raise ValueError(f"{name} must be a real number, got {_short(value)}")
+    if not (low <= number <= high or (allow_inf and number == math.inf)):
+        extra = " or inf" if allow_inf else ""
+        raise ValueError(f"{name} must be in [{low:g}, {high:g}]{extra}, got {_short(value)}")
+    return number
+
+
+def as_real_array(name: str, value: Any) -> np.ndarray:
+    """``value`` as a float64 array if it holds real numbers (ints or floats), else ``ValueError`` naming ``name``.
+
+    Strings, bools, complex numbers, dates and Python objects are refused rather than converted:
+    numpy would parse ``"0.5"``, turn ``True`` into 1.0 and drop an imaginary part without a word.
+    """
+    arr = as_array(name, value)
+    if arr.dtype.kind not in "iuf":
+        raise ValueError(
+            f"{name} must be an array of real numbers (int or float), got dtype {arr.dtype}: {_short(value)}"
+        )
+    return arr.astype(np.float64, copy=False)
+
+
+def as_array(name: str, value: Any) -> np.ndarray:
+    """``np.asarray(value)``, with a ``ValueError`` naming ``name`` for what numpy cannot make an array of."""
+    try:
+        return np.asarray(value)
+    except (TypeError, ValueError) as exc:  # e.g. ragged nested lists
+        raise ValueError(f"{name} must be an array of one shape (not ragged), got {_short(value)}") from exc
+
+
+def _short(value: Any) -> str:
+    """A one-line repr of ``value``, cut to 80 characters."""
+    text = " ".join(repr(value).split())
+    return text if len(text) <= 80 else text[:77] + "..."
 
 
 @dataclass(frozen=True, eq=False)
@@ -71,7 +111,10 @@ class WorldConfig:
     """Validated constants of a particle world; defaults are the paper's (Table A2, Appendix 1).
 
     Every field is also a keyword argument of the envs. Construction raises ``ValueError`` naming
-    the offending field and the accepted range.
+    the offending field and the accepted range. The real settings lie in
+    ``[1e-6, 1e6]`` (:data:`MAX_MAGNITUDE`; ``agent_diameter`` and ``collision_cost`` may be 0,
+    ``max_speed`` may be ``inf`` for no limit, ``damping`` lies in ``[0, 1]``), explicit ``goals``
+    within ``±1e6``: inside those bounds no step can overflow or divide 0 by 0.
     """
 
     n_agents: int = 3
@@ -98,15 +141,14 @@ class WorldConfig:
             if not isinstance(getattr(self, name), (bool, np.bool_)):
                 raise ValueError(f"{name} must be a bool, got {getattr(self, name)!r}")
             set_(self, name, bool(getattr(self, name)))
-        set_(self, "goal_radius", _real("goal_radius", self.goal_radius, low=0.0, inclusive=False))
-        set_(self, "dt", _real("dt", self.dt, low=0.0, inclusive=False))
-        set_(self, "damping", _real("damping", self.damping, low=0.0, inclusive=True, high=1.0))
-        set_(self, "mass", _real("mass", self.mass, low=0.0, inclusive=False))
-        set_(self, "max_speed", _real("max_speed", self.max_speed, low=0.0, inclusive=False))
-        set_(self, "agent_diameter", _real("agent_diameter", self.agent_diameter, low=0.0, inclusive=True))
-        set_(self, "collision_cost", _real("collision_cost", self.collision_cost, low=0.0, inclusive=True))
-        set_(self, "arena_size", _real("arena_size", self.arena_size, low=0.0, inclusive=False))
-        if self.force_scaling not in FORCE_SCALINGS:
+        tiny = 1.0 / MAX_MAGNITUDE
+        for name in ("goal_radius", "dt", "mass", "arena_size"):
+            set_(self, name, _real(name, getattr(self, name), low=tiny))
+        set_(self, "max_speed", _real("max_speed", self.max_speed, low=tiny, allow_inf=True))
+        set_(self, "damping", _real("damping", self.damping, low=0.0, high=1.0))
+        for name in ("agent_diameter", "collision_cost"):
+            set_(self, name, _real(name, getattr(self, name), low=0.0))
+        if not isinstance(self.force_scaling, str) or self.force_scaling not in FORCE_SCALINGS:
             raise ValueError(f"force_scaling must be one of {FORCE_SCALINGS}, got {self.force_scaling!r}")
         if self.goals is not None:
             if not self.static_goals:
@@ -125,15 +167,15 @@ WORLD_KEYS: tuple[str, ...] = tuple(f.name for f in fields(WorldConfig))
 
 
 def check_points(name: str, value: Any, shape: tuple[int, ...]) -> np.ndarray:
-    """``value`` as a float64 array of exactly ``shape`` with finite entries, else ``ValueError``."""
-    try:
-        arr = np.array(value, dtype=np.float64)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"{name} must be a numeric array of shape {shape}, got {value!r}") from exc
+    """``value`` as a new float64 array of exactly ``shape`` with finite entries within ``±MAX_MAGNITUDE``,
+    else ``ValueError`` naming ``name``."""
+    arr = np.array(as_real_array(name, value))
     if arr.shape != shape:
         raise ValueError(f"{name} must have shape {shape}, got shape {arr.shape}")
     if not np.isfinite(arr).all():
-        raise ValueError(f"{name} must be finite, got {arr.tolist()}")
+        raise ValueError(f"{name} must be finite, got {_short(arr.tolist())}")
+    if (np.abs(arr) > MAX_MAGNITUDE).any():
+        raise ValueError(f"{name} must lie within ±{MAX_MAGNITUDE:g}, got max |x| = {np.abs(arr).max():g}")
     return arr
 
 
@@ -289,24 +331,22 @@ class ParticleWorld:
         to the current ones. Only the current episodes change: the static goal layout does not.
         """
         b, n = self.num_worlds, self.config.n_agents
-        self.pos[:] = check_points("positions", positions, (b, n, 2))
-        self.vel[:] = 0.0 if velocities is None else check_points("velocities", velocities, (b, n, 2))
-        if goals is not None:
-            self.goals[:] = check_points("goals", goals, (b, n, 2))
-        if visited is None:
-            self.visited[:] = False
-        else:
-            flags = np.asarray(visited)
-            if flags.shape != (b, n) or flags.dtype != bool:
-                raise ValueError(f"visited must be a bool array of shape {(b, n)}, got {flags.dtype} {flags.shape}")
-            self.visited[:] = flags
-        if steps is None:
-            self.steps[:] = 0
-        else:
-            count = np.asarray(steps)
-            if count.shape != (b,) or not np.issubdtype(count.dtype, np.integer) or (count < 0).any():
-                raise ValueError(f"steps must be non-negative integers of shape {(b,)}, got {count!r}")
-            self.steps[:] = count
+        # Everything is checked before anything is written: a refused call leaves the state as it was.
+        pos = check_points("positions", positions, (b, n, 2))
+        vel = None if velocities is None else check_points("velocities", velocities, (b, n, 2))
+        goal = None if goals is None else check_points("goals", goals, (b, n, 2))
+        flags = np.zeros((b, n), dtype=bool) if visited is None else as_array("visited", visited)
+        if flags.shape != (b, n) or flags.dtype != bool:
+            raise ValueError(f"visited must be a bool array of shape {(b, n)}, got {flags.dtype} {flags.shape}")
+        count = np.zeros(b, dtype=np.int64) if steps is None else as_array("steps", steps)
+        if count.shape != (b,) or count.dtype.kind not in "iu" or (count < 0).any():
+            raise ValueError(f"steps must be non-negative integers of shape {(b,)}, got {_short(count)}")
+        self.pos[:] = pos
+        self.vel[:] = 0.0 if vel is None else vel
+        if goal is not None:
+            self.goals[:] = goal
+        self.visited[:] = flags
+        self.steps[:] = count
 
     # ------------------------------------------------------------------ dynamics
     def step(self, actions: np.ndarray) -> dict[str, np.ndarray]:

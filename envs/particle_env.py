@@ -9,6 +9,7 @@ import numpy as np
 from pettingzoo import ParallelEnv
 
 from envs._common import RENDER_FPS, ParticleEnvBase
+from envs.core import as_array, check_points
 
 
 class ParticleParallelEnv(ParticleEnvBase, ParallelEnv):
@@ -93,12 +94,13 @@ class ParticleParallelEnv(ParticleEnvBase, ParallelEnv):
         if not self.world.seeded:
             self.world.seed(None)
             self.world.reset_worlds()
+        n = self.world.config.n_agents
         self.world.set_state(
-            np.asarray(positions, dtype=np.float64)[None],
-            None if velocities is None else np.asarray(velocities, dtype=np.float64)[None],
-            None if goals is None else np.asarray(goals, dtype=np.float64)[None],
-            None if visited is None else np.asarray(visited)[None],
-            [steps],
+            check_points("positions", positions, (n, 2))[None],
+            None if velocities is None else check_points("velocities", velocities, (n, 2))[None],
+            None if goals is None else check_points("goals", goals, (n, 2))[None],
+            None if visited is None else as_array("visited", visited)[None],
+            as_array("steps", steps)[None],
         )
         self.agents = self.possible_agents[:]
         self._started = True

@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 
 from envs._common import RENDER_FPS, ParticleEnvBase
-from envs.core import TASKS
+from envs.core import TASKS, as_array
 
 
 class VecParticleEnv(ParticleEnvBase):
@@ -130,18 +130,19 @@ class VecParticleEnv(ParticleEnvBase):
             self.world.reset_worlds()
         b, n = self.num_envs, self.world.config.n_agents
 
-        def batch(x: Any, tail: tuple[int, ...], dtype: Any) -> np.ndarray | None:
+        def batch(name: str, x: Any, tail: tuple[int, ...]) -> np.ndarray | None:
+            # No dtype conversion here: the world refuses strings, bools as numbers, ints as flags.
             if x is None:
                 return None
-            arr = np.asarray(x, dtype=dtype)
+            arr = as_array(name, x)
             return np.broadcast_to(arr, (b, *tail)) if arr.shape == tail else arr
 
         self.world.set_state(
-            batch(positions, (n, 2), np.float64),
-            batch(velocities, (n, 2), np.float64),
-            batch(goals, (n, 2), np.float64),
-            batch(visited, (n,), bool),
-            batch(steps, (), np.int64),
+            batch("positions", positions, (n, 2)),
+            batch("velocities", velocities, (n, 2)),
+            batch("goals", goals, (n, 2)),
+            batch("visited", visited, (n,)),
+            batch("steps", steps, ()),
         )
         self._started = True
         obs = self.world.observe()
@@ -160,8 +161,9 @@ class VecParticleEnv(ParticleEnvBase):
 
     def render(self, index: int = 0) -> np.ndarray:
         """The current frame (300, 300, 3) uint8 of world ``index``."""
-        if not 0 <= index < self.num_envs:
-            raise ValueError(f"index must be in [0, {self.num_envs}), got {index}")
+        ok = isinstance(index, numbers.Integral) and not isinstance(index, (bool, np.bool_))
+        if not ok or not 0 <= index < self.num_envs:
+            raise ValueError(f"index must be an integer in [0, {self.num_envs}), got {index!r}")
         return self._frame(index)
 
     def close(self) -> None:

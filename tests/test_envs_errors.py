@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import fields
+from fractions import Fraction
 
 import numpy as np
 import pytest
@@ -32,7 +33,11 @@ def env() -> envs.ParticleParallelEnv:
         ({"agent_0": np.array([0.0, np.inf])}, r"action of agent_0 contains NaN or inf"),
         ({"agent_1": np.array([0.0, 1.5])}, r"action of agent_1 is outside the action space \[-1, 1\]: max \|a\| = 1.5"),
         ({"agent_2": np.array([-1.001, 0.0])}, r"agent_2 is outside the action space"),
-        ({"agent_0": "left"}, r"action of agent_0 must be numeric"),
+        ({"agent_0": "left"}, r"action of agent_0 must be an array of real numbers \(int or float\), got dtype <U4"),
+        ({"agent_1": np.array(["0.5", "0"])}, r"action of agent_1 must be an array of real numbers"),  # never parsed
+        ({"agent_2": np.array([True, False])}, r"action of agent_2 must be an array of real numbers.*dtype bool"),
+        ({"agent_0": np.array([0.5 + 1j, 0])}, r"action of agent_0 .* got dtype complex128"),  # never cut to 0.5
+        ({"agent_1": [[0.1, 0.2], [0.3]]}, r"action of agent_1 must be an array of one shape \(not ragged\), got \[\[0.1, 0.2\], \[0.3\]\]"),
         ({"agent_7": np.zeros(2)}, r"unknown agent\(s\) \['agent_7'\]; expected exactly the keys \['agent_0', 'agent_1', 'agent_2'\]"),
     ],
 )  # fmt: skip
@@ -86,7 +91,7 @@ def test_vec_action_shapes_name_the_batch() -> None:
         ValueError, match=r"action of agent_1 contains NaN or inf in world\(s\) \[1, 2\]; expected finite"
     ):
         vec.step(bad)
-    with pytest.raises(ValueError, match=r"index must be in \[0, 4\), got 4"):
+    with pytest.raises(ValueError, match=r"index must be an integer in \[0, 4\), got 4"):
         vec.render(4)
 
 
@@ -112,16 +117,23 @@ def test_unknown_env_id_lists_the_known_ones() -> None:
         ({"n_agents": True}, r"n_agents must be a positive integer"),
         ({"max_cycles": 0}, r"max_cycles must be a positive integer"),
         ({"max_cycles": -5}, r"max_cycles must be a positive integer \(>= 1\), got -5"),
-        ({"dt": 0.0}, r"dt must be in \(0.0, inf\], got 0.0"),
-        ({"dt": -0.1}, r"dt must be in \(0.0, inf\]"),
+        ({"dt": 0.0}, r"dt must be in \[1e-06, 1e\+06\], got 0.0"),
+        ({"dt": -0.1}, r"dt must be in \[1e-06, 1e\+06\]"),
+        ({"dt": float("inf")}, r"dt must be in \[1e-06, 1e\+06\], got inf"),  # would make every position NaN
+        ({"dt": 10**400}, r"dt must be in \[1e-06, 1e\+06\], got 1000000000"),
+        ({"dt": Fraction(-1, 50)}, r"dt must be in \[1e-06, 1e\+06\], got Fraction\(-1, 50\)"),
         ({"dt": float("nan")}, r"dt must be a real number"),
-        ({"damping": 1.5}, r"damping must be in \[0.0, 1.0\], got 1.5"),
-        ({"mass": 0}, r"mass must be in \(0.0, inf\]"),
-        ({"max_speed": -1}, r"max_speed must be in \(0.0, inf\]"),
-        ({"goal_radius": 0}, r"goal_radius must be in \(0.0, inf\]"),
-        ({"agent_diameter": -0.01}, r"agent_diameter must be in \[0.0, inf\]"),
-        ({"collision_cost": -1}, r"collision_cost must be in \[0.0, inf\]"),
-        ({"arena_size": 0}, r"arena_size must be in \(0.0, inf\]"),
+        ({"damping": 1.5}, r"damping must be in \[0, 1\], got 1.5"),
+        ({"mass": 0}, r"mass must be in \[1e-06, 1e\+06\]"),
+        ({"mass": 1e-300}, r"mass must be in \[1e-06, 1e\+06\]"),  # a/m would overflow
+        ({"max_speed": -1}, r"max_speed must be in \[1e-06, 1e\+06\] or inf, got -1"),
+        ({"max_speed": 1e-300}, r"max_speed must be in \[1e-06, 1e\+06\] or inf"),  # the limit would be 0 / 0
+        ({"goal_radius": 0}, r"goal_radius must be in \[1e-06, 1e\+06\]"),
+        ({"agent_diameter": -0.01}, r"agent_diameter must be in \[0, 1e\+06\]"),
+        ({"collision_cost": -1}, r"collision_cost must be in \[0, 1e\+06\]"),
+        ({"collision_cost": float("inf")}, r"collision_cost must be in \[0, 1e\+06\], got inf"),  # 0 * inf = NaN
+        ({"arena_size": 0}, r"arena_size must be in \[1e-06, 1e\+06\]"),
+        ({"arena_size": 1e308}, r"arena_size must be in \[1e-06, 1e\+06\]"),  # uniform(-a, a) would overflow
         ({"dt": "0.02"}, r"dt must be a real number, got '0.02'"),
         ({"force_scaling": "euler"}, r"force_scaling must be one of \('paper', 'dt'\), got 'euler'"),
         ({"static_goals": "yes"}, r"static_goals must be a bool"),
@@ -129,6 +141,9 @@ def test_unknown_env_id_lists_the_known_ones() -> None:
         ({"goals": [(0, 0)] * 3}, r"goals= fixes the goal layout, which needs static_goals=True"),
         ({"goals": [(0, 0)] * 2, "static_goals": True}, r"goals must have shape \(3, 2\), got shape \(2, 2\)"),
         ({"goals": [(0, np.nan)] * 3, "static_goals": True}, r"goals must be finite"),
+        ({"goals": [("0", "0")] * 3, "static_goals": True}, r"goals must be an array of real numbers"),
+        ({"goals": [(0, 1e7)] * 3, "static_goals": True}, r"goals must lie within ±1e\+06, got max \|x\| = 1e\+07"),
+        ({"force_scaling": ["dt"]}, r"force_scaling must be one of \('paper', 'dt'\), got \['dt'\]"),
         ({"render_mode": "human"}, r"render_mode must be None or one of \['rgb_array'\], got 'human'"),
     ],
 )  # fmt: skip
@@ -157,7 +172,7 @@ def test_bad_vec_size_seed_and_max_cycles() -> None:
 
 
 def test_bad_state_for_the_test_hook(env: envs.ParticleParallelEnv) -> None:
-    with pytest.raises(ValueError, match=r"positions must have shape \(1, 3, 2\), got shape \(1, 2, 2\)"):
+    with pytest.raises(ValueError, match=r"positions must have shape \(3, 2\), got shape \(2, 2\)"):
         env.set_state(positions=[(0, 0), (1, 1)])
     with pytest.raises(ValueError, match=r"visited must be a bool array of shape \(1, 3\)"):
         env.set_state(positions=np.zeros((3, 2)), visited=[1, 0, 0])
