@@ -18,7 +18,7 @@ worlds that just finished (their terminal observation), ready for the replay buf
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
@@ -84,7 +84,33 @@ def _check_box(agent: str, space: spaces.Space, what: str) -> spaces.Box:
         raise ValueError(f"Agent {agent!r}: {what} space must be a gymnasium Box, got {kind} {space}.{extra}")
     if what == "action" and not (np.all(np.isfinite(space.low)) and np.all(np.isfinite(space.high))):
         raise ValueError(f"Agent {agent!r}: action space {space} must have finite bounds to be normalized to [-1, 1].")
+    if what == "action" and not np.all(space.low < space.high):
+        # low == high would divide by a zero range when actions are scaled to [-1, 1].
+        raise ValueError(f"Agent {agent!r}: action space {space} must have low < high in every dimension.")
     return space
+
+
+def _check_seed(seed: Any) -> None:
+    """A seed is ``None``, a non-negative integer or a sequence of them (one per world), else ``ValueError``."""
+    if seed is None:
+        return
+    for s in seed if isinstance(seed, (list, tuple, np.ndarray)) else [seed]:
+        if isinstance(s, (bool, np.bool_)) or not isinstance(s, (int, np.integer)) or s < 0:
+            raise ValueError(
+                f"seed must be None, a non-negative integer or a sequence of them (one per world), got {_brief(seed)}."
+            )
+
+
+def _worlds(rows: np.ndarray) -> str:
+    """The indices where ``rows`` is True, at most ten of them."""
+    worlds = np.flatnonzero(rows)
+    return str(worlds[:10].tolist()) + (" ..." if worlds.size > 10 else "")
+
+
+def _brief(value: Any) -> str:
+    """A one-line repr of ``value`` for error messages, cut to 80 characters."""
+    text = " ".join(repr(value).split())
+    return text if len(text) <= 80 else text[:77] + "..."
 
 
 class _SingleParallelBatch:
@@ -214,8 +240,8 @@ class MultiAgentVecEnv:
     def __init__(self, env: ParallelEnv | BatchedParallelEnv | Callable[[], ParallelEnv], n_envs: int = 1) -> None:
         if isinstance(env, MultiAgentVecEnv):
             raise ValueError("env is already a MultiAgentVecEnv; pass it directly instead of wrapping it again.")
-        if n_envs < 1:
-            raise ValueError(f"n_envs must be >= 1, got {n_envs}.")
+        if isinstance(n_envs, (bool, np.bool_)) or not isinstance(n_envs, (int, np.integer)) or n_envs < 1:
+            raise ValueError(f"n_envs must be a positive integer, got {_brief(n_envs)}.")
         if _is_batched(env):
             if n_envs != 1:
                 raise ValueError(f"env is already a batch of {env.num_envs} worlds; leave n_envs at 1, got {n_envs}.")
@@ -266,24 +292,44 @@ class MultiAgentVecEnv:
 
     def reset(self, seed: int | None = None) -> dict[str, np.ndarray]:
         """Reset every world; return agent -> (B, obs_dim) float32 observations."""
+        _check_seed(seed)
         obs, _ = self.source.reset(seed=seed)
         return {a: np.asarray(obs[a], dtype=np.float32) for a in self.agents}
 
     def _check_actions(self, actions: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-        unknown = sorted(set(actions) - set(self.agents))
+        """Fresh float32 copies of ``actions`` clipped to [-1, 1], after one-line ``ValueError``s naming the
+        agent for a missing or unknown key, anything but ints and floats (numpy would parse ``"0.5"``,
+        read ``True`` as 1 and drop an imaginary part), a wrong shape, NaN/inf, or a value more than
+        :data:`_ACTION_TOLERANCE` outside [-1, 1] (within it, float32 rounding: clipped)."""
+        if not isinstance(actions, Mapping):
+            raise ValueError(f"actions must be a dict agent -> (n_envs, *action_shape) array, got {_brief(actions)}.")
+        unknown = [k for k in actions if k not in self.action_spaces]
         missing = [a for a in self.agents if a not in actions]
         if unknown or missing:
             raise ValueError(f"Actions must have exactly the keys {self.agents}; unknown {unknown}, missing {missing}.")
         checked = {}
         for agent in self.agents:
             shape = (self.num_envs, *self.action_spaces[agent].shape)
-            act = np.asarray(actions[agent], dtype=np.float32)
-            if act.shape != shape:
-                raise ValueError(f"Action of {agent!r} has shape {act.shape}, expected {shape} (n_envs, *action_shape).")
-            if not np.all(np.isfinite(act)):
-                raise ValueError(f"Action of {agent!r} contains NaN or inf: {act}.")
-            if np.any(np.abs(act) > 1.0 + _ACTION_TOLERANCE):
-                raise ValueError(f"Action of {agent!r} leaves the normalized box [-1, 1]: {act}.")
+            try:
+                raw = np.asarray(actions[agent])
+            except (TypeError, ValueError):  # ragged nested lists
+                what = _brief(actions[agent])
+                raise ValueError(f"Action of {agent!r} must be an array of one shape, got {what}.") from None
+            if raw.dtype.kind not in "iuf":
+                raise ValueError(f"Action of {agent!r} must hold ints or floats, got dtype {raw.dtype}: {_brief(raw)}.")
+            if raw.shape != shape:
+                raise ValueError(f"Action of {agent!r} has shape {raw.shape}, expected {shape} (n_envs, *action_shape)")
+            bad = ~np.isfinite(raw).reshape(self.num_envs, -1).all(axis=1)
+            if bad.any():
+                raise ValueError(f"Action of {agent!r} contains NaN or inf in world(s) {_worlds(bad)}.")
+            with np.errstate(over="ignore"):  # a float64 beyond float32 becomes inf: outside the box below
+                act = raw.astype(np.float32, copy=False)
+            size = np.abs(act).reshape(self.num_envs, -1).max(axis=1, initial=0.0)
+            if np.any(size > 1.0 + _ACTION_TOLERANCE):
+                raise ValueError(
+                    f"Action of {agent!r} leaves the normalized box [-1, 1] in world(s) "
+                    f"{_worlds(size > 1.0 + _ACTION_TOLERANCE)}: max |a| = {size.max():.6g}."
+                )
             checked[agent] = np.clip(act, -1.0, 1.0)
         return checked
 
