@@ -1,10 +1,12 @@
-"""Glue between one SB3 learner and the team: its view of the env, its logger, its storage."""
+"""Glue between one SB3 learner and the team: its view of the env, its logger, its exploration actions, its storage."""
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
+import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.logger import Logger
@@ -12,6 +14,8 @@ from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
 from sb3_br.common.layout import AgentLayout
+from sb3_br.common.noise import draw_noise
+from sb3_br.common.vec_env import TeamStep
 
 
 class AgentSpaceEnv(VecEnv):
@@ -119,3 +123,113 @@ def store_own_transition(
     assert learner.replay_buffer is not None
     add_transition(learner.replay_buffer, obs, next_obs, joint_action[:, layout.own_slice],
                    joint_reward[:, layout.agent_index], terminated, truncated)
+
+
+class PendingRows:
+    """Agent i's transitions from the worlds where it acted, gathered into whole buffer rows.
+
+    An SB3 buffer takes one row of B transitions per ``add`` (one per world) and samples its
+    cells uniformly, so an agent that is out of some worlds' episodes (it finished early) cannot
+    leave their cells empty. Its transitions wait here, in the order they came, and go to the
+    buffer B at a time: nothing is stored for an agent that is out, and at most B - 1
+    transitions wait. While the agent acts in every world and none waits, each step's row goes
+    through as it came (the same buffer as without this class). A cell's column is then no
+    longer its world, which uniform sampling does not see; SB3's ``optimize_memory_usage``
+    (the next observation read from the next row) would, and the team refuses it here.
+
+    :param n_envs: number of worlds B (cells per buffer row)
+    """
+
+    def __init__(self, n_envs: int) -> None:
+        self.n_envs = n_envs
+        self._waiting: list[tuple[np.ndarray, ...]] = []
+
+    def __len__(self) -> int:
+        return len(self._waiting)
+
+    def rows(self, fields: tuple[np.ndarray, ...], acted: np.ndarray) -> list[tuple[np.ndarray, ...]]:
+        """The whole rows ready after this step's transitions where ``acted``.
+
+        :param fields: this step's arrays, each (B, ...) (observation, next observation, action, ...)
+        :param acted: (B,) the worlds where the agent acted
+        :return: rows to add, each a tuple of (B, ...) arrays in the order of ``fields``
+        """
+        if not self._waiting and acted.all():
+            return [fields]
+        self._waiting.extend(tuple(f[b] for f in fields) for b in np.flatnonzero(acted))
+        ready = []
+        while len(self._waiting) >= self.n_envs:
+            cells, self._waiting = self._waiting[: self.n_envs], self._waiting[self.n_envs :]
+            ready.append(tuple(np.stack(column) for column in zip(*cells)))
+        return ready
+
+
+def store_step(
+    learners: Mapping[str, OffPolicyAlgorithm],
+    layouts: Mapping[str, AgentLayout],
+    pending: Mapping[str, PendingRows],
+    obs: dict[str, np.ndarray],
+    step: TeamStep,
+) -> None:
+    """Put each agent's transition of one joint step in its own buffer (what it may see, nothing
+    more), only from the worlds where it acted, with its own termination and truncation flags.
+
+    A learner with ``store_team_transition`` (the br-AC family) stores ``(s_i, a, r, ...)``; any
+    other stores what an independent learner may see (:func:`store_own_transition`).
+    """
+    for name, learner in learners.items():
+        i = layouts[name].agent_index
+        fields = (obs[name], step.next_observations[name], step.joint_action, step.joint_reward,
+                  step.agent_terminated[:, i], step.agent_truncated[:, i])
+        store = getattr(learner, "store_team_transition", None)
+        for row in pending[name].rows(fields, step.active[:, i]):
+            if store is not None:
+                store(*row)
+            else:
+                store_own_transition(learner, layouts[name], *row)
+
+
+def sample_action(learner: OffPolicyAlgorithm, obs: np.ndarray, active: np.ndarray) -> np.ndarray:
+    """Exploration action of one agent for every world, normalized to [-1, 1] (SB3's ``_sample_action``).
+
+    Every draw comes from the agent's own streams (``learner.team_rng``). The policy is called
+    directly: SB3's ``predict`` walks every module to set eval mode on each call, which here cost
+    more than the forward. The policies' action space is the normalized box, so SB3's scaling is
+    the identity; as in SB3 the action noise is added to warm-up and policy actions alike, then
+    clipped to [-1, 1]. An agent out of every world's episode (``active``, (B,)) is not asked.
+    """
+    dim = int(np.prod(learner.action_space.shape))  # type: ignore[union-attr]
+    if not active.any():
+        return np.zeros((len(obs), dim), dtype=np.float32)
+    rng = learner.team_rng  # type: ignore[attr-defined]
+    if learner.num_timesteps < learner.learning_starts and not (learner.use_sde and learner.use_sde_at_warmup):
+        action = rng.np_random.uniform(-1.0, 1.0, size=(len(obs), dim)).astype(np.float32)
+    else:
+        with rng.scope(numpy=False), th.no_grad():
+            action = learner.policy._predict(th.as_tensor(obs, device=learner.device), deterministic=False)
+        action = action.cpu().numpy().astype(np.float32).reshape(len(obs), dim)
+    if learner.action_noise is not None:
+        action = np.clip(action + draw_noise(learner.action_noise, rng), -1.0, 1.0)
+    return action
+
+
+def check_agents_may_leave(
+    team: str, lockstep: bool, learners: Mapping[str, OffPolicyAlgorithm], step: TeamStep
+) -> None:
+    """Refuse an agent out of its world's episode where its buffers cannot skip it (one-line ``ValueError``).
+
+    :param team: the team's class name, for the message
+    :param lockstep: the team reads every agent's buffer at the same row (the centralized family)
+    """
+    name = list(learners)[int(np.flatnonzero(~step.active.all(axis=0))[0])]
+    if lockstep:
+        raise ValueError(
+            f"Agent {name!r} left the episode before the others, but {team}'s centralized critics "
+            "read every agent's transition at the same buffer row; use an env where all agents finish together."
+        )
+    for agent, learner in learners.items():
+        if step.active.shape[0] > 1 and getattr(learner.replay_buffer, "optimize_memory_usage", False):
+            raise ValueError(
+                f"Agent {name!r} left the episode before the others; agent {agent!r}'s buffer uses "
+                "optimize_memory_usage=True, which reads the next observation from the next row (use False)."
+            )

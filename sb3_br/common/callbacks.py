@@ -45,7 +45,8 @@ class TeamEvalCallback(EventCallback):
     :param verbose: 1 prints one line per evaluation
 
     ``evaluations.npz`` holds ``timesteps`` (E,), ``results`` (E, n_eval_episodes, N) return of
-    each agent, ``ep_lengths`` and ``successes`` (E, n_eval_episodes), ``episodes`` (E,) the
+    each agent, ``ep_lengths`` and ``successes`` (E, n_eval_episodes), ``agent_ep_lengths``
+    (E, n_eval_episodes, N) each agent's own length (shorter for one that finished early), ``episodes`` (E,) the
     exploration-episode count each evaluation fell due at, ``d_ex`` (E,) successful exploration
     episodes up to that count, ``d_ev`` (E,) successful evaluation episodes so far, and ``agents``
     (N,) names.
@@ -88,8 +89,10 @@ class TeamEvalCallback(EventCallback):
         self.n_eval_successes = 0
         self.n_exploration_episodes = 0
         self._pending_successes = 0
+        self._counted_at_step = 0
         self._history: dict[str, list[Any]] = {
-            k: [] for k in ("timesteps", "results", "ep_lengths", "successes", "episodes", "d_ex", "d_ev")
+            k: [] for k in ("timesteps", "results", "ep_lengths", "agent_ep_lengths", "successes", "episodes", "d_ex",
+                            "d_ev")
         }
 
     @property
@@ -99,8 +102,14 @@ class TeamEvalCallback(EventCallback):
 
     @property
     def n_exploration_successes(self) -> int:
-        """Successful exploration episodes of the team so far (``d_ex``)."""
-        return int(getattr(self.model, "n_success_episodes", 0)) + self._pending_successes
+        """Successful exploration episodes of the team so far (``d_ex``).
+
+        Within ``on_step`` the team has not counted the current step's episodes yet (SB3's
+        order), so they are added here; once the team has counted them (its count moved since
+        that step, e.g. when ``evaluate()`` runs after ``learn()``), they are not added again.
+        """
+        counted = int(getattr(self.model, "n_success_episodes", 0))
+        return counted + self._pending_successes if counted == self._counted_at_step else counted
 
     def _init_callback(self) -> None:
         for folder in (self.log_path, self.best_model_save_path):
@@ -109,6 +118,7 @@ class TeamEvalCallback(EventCallback):
         if self.callback_on_new_best is not None:
             self.callback_on_new_best.init_callback(self.model)
         self._pending_successes = 0
+        self._counted_at_step = int(getattr(self.model, "n_success_episodes", 0))
 
     def _episodes_this_step(self) -> tuple[np.ndarray, np.ndarray]:
         """Success flags of the exploration episodes that finished in the current joint step, in
@@ -129,6 +139,7 @@ class TeamEvalCallback(EventCallback):
     def _on_step(self) -> bool:
         finished, successes_before = self._episodes_this_step()
         self._pending_successes = int(finished.sum())
+        self._counted_at_step = successes_before
         before = self.n_exploration_episodes
         self.n_exploration_episodes += len(finished)
         # Every evaluation that falls due in this step is played, however many: with B worlds, B
@@ -184,6 +195,7 @@ class TeamEvalCallback(EventCallback):
         history["timesteps"].append(self.num_timesteps)
         history["results"].append(result.episode_rewards)
         history["ep_lengths"].append(result.episode_lengths)
+        history["agent_ep_lengths"].append(result.agent_lengths)
         history["successes"].append(result.successes)
         history["episodes"].append(episodes)
         history["d_ex"].append(d_ex)
@@ -201,8 +213,10 @@ class TeamEvalCallback(EventCallback):
         log.record("eval/mean_ep_length", float(result.episode_lengths.mean()))
         log.record("eval/success_rate", result.success_rate)
         log.record("eval/reward_per_step", float(result.reward_per_step.mean()))
-        for name, value in zip(result.agents, result.episode_rewards.mean(axis=0)):
+        assert result.agent_lengths is not None
+        for name, value, length in zip(result.agents, result.episode_rewards.mean(axis=0), result.agent_lengths.mean(axis=0)):
             log.record(f"eval/{name}/mean_reward", float(value))
+            log.record(f"eval/{name}/mean_ep_length", float(length))
         log.record("eval/n_eval_successes", self.n_eval_successes)
         log.record("eval/n_exploration_successes", d_ex)
         log.record("time/total_timesteps", self.num_timesteps, exclude="tensorboard")
@@ -232,6 +246,9 @@ class TeamEvalCallback(EventCallback):
             "timesteps": np.asarray(h["timesteps"], dtype=np.int64),
             "results": np.asarray(h["results"], dtype=np.float64).reshape(-1, self.n_eval_episodes, n_agents),
             "ep_lengths": np.asarray(h["ep_lengths"], dtype=np.int64).reshape(-1, self.n_eval_episodes),
+            "agent_ep_lengths": np.asarray(h["agent_ep_lengths"], dtype=np.int64).reshape(
+                -1, self.n_eval_episodes, n_agents
+            ),
             "successes": np.asarray(h["successes"], dtype=bool).reshape(-1, self.n_eval_episodes),
             "episodes": np.asarray(h["episodes"], dtype=np.int64),
             "d_ex": np.asarray(h["d_ex"], dtype=np.int64),

@@ -60,14 +60,24 @@ class TeamEvaluation:
     """Results of :func:`evaluate_team` over ``n`` episodes.
 
     :param episode_rewards: (n, N) summed reward of each agent per episode
-    :param episode_lengths: (n,) steps per episode
+    :param episode_lengths: (n,) steps per episode (until its last agent was done)
     :param successes: (n,) whether the episode ended in success
+    :param agents: the agents' names, agent order
+    :param agent_lengths: (n, N) each agent's own steps per episode (fewer than the episode's
+        for an agent that finished early); ``None``: the episode's length for every agent
     """
 
     episode_rewards: np.ndarray
     episode_lengths: np.ndarray
     successes: np.ndarray
     agents: list[str] = field(default_factory=list)
+    agent_lengths: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        """Every agent lasted the whole episode unless told otherwise."""
+        if self.agent_lengths is None:
+            n_agents = self.episode_rewards.shape[1] if self.episode_rewards.ndim == 2 else 0
+            self.agent_lengths = np.repeat(np.asarray(self.episode_lengths, dtype=np.int64)[:, None], n_agents, axis=1)
 
     @property
     def success_rate(self) -> float:
@@ -81,8 +91,9 @@ class TeamEvaluation:
 
     @property
     def reward_per_step(self) -> np.ndarray:
-        """(N,) mean reward per step of each agent, over all evaluated steps (Table 1's r(i))."""
-        return self.episode_rewards.sum(axis=0) / max(int(self.episode_lengths.sum()), 1)
+        """(N,) mean reward per step of each agent, over all the steps it acted (Table 1's r(i))."""
+        assert self.agent_lengths is not None
+        return self.episode_rewards.sum(axis=0) / np.maximum(self.agent_lengths.sum(axis=0), 1)
 
     def summary(self) -> str:
         """One line: success rate, mean episode reward, mean reward per step, mean length."""
@@ -115,27 +126,32 @@ def evaluate_team(
     counts = np.zeros(n_envs, dtype=int)
     ep_rewards = np.zeros((n_envs, team_env.n_agents))
     ep_lengths = np.zeros(n_envs, dtype=int)
-    rewards, lengths, successes = [], [], []
+    ep_agent_lengths = np.zeros((n_envs, team_env.n_agents), dtype=int)
+    rewards, lengths, agent_lengths, successes = [], [], [], []
     obs = team_env.reset(seed=seed)
     while (counts < targets).any():
         # Normalized actions straight to the env, which maps them to its bounds once.
         step = team_env.step(model.predict_normalized(obs, deterministic=deterministic))
-        ep_rewards += step.joint_reward
+        ep_rewards += step.joint_reward  # 0 for an agent out of the episode
         ep_lengths += 1
+        ep_agent_lengths += step.active  # each agent's own steps: it stops when the agent finishes early
         for b in np.flatnonzero(step.dones):
             if counts[b] < targets[b]:
                 rewards.append(ep_rewards[b].copy())
                 lengths.append(int(ep_lengths[b]))
+                agent_lengths.append(ep_agent_lengths[b].copy())
                 successes.append(bool(step.success[b]))
                 counts[b] += 1
             ep_rewards[b] = 0.0
             ep_lengths[b] = 0
+            ep_agent_lengths[b] = 0
         obs = step.observations
     return TeamEvaluation(
         episode_rewards=np.asarray(rewards, dtype=np.float64).reshape(-1, team_env.n_agents),
         episode_lengths=np.asarray(lengths, dtype=np.int64),
         successes=np.asarray(successes, dtype=bool),
         agents=list(team_env.agents),
+        agent_lengths=np.asarray(agent_lengths, dtype=np.int64).reshape(-1, team_env.n_agents),
     )
 
 
@@ -192,20 +208,25 @@ def _play_worlds(
     n_agents = team_env.n_agents
     ep_rewards = np.zeros((team_env.num_envs, n_agents))
     ep_lengths = np.zeros(team_env.num_envs, dtype=int)
+    ep_agent_lengths = np.zeros((team_env.num_envs, n_agents), dtype=int)
     rewards: list[list[np.ndarray]] = [[] for _ in range(n_worlds)]
     lengths: list[list[int]] = [[] for _ in range(n_worlds)]
+    agent_lengths: list[list[np.ndarray]] = [[] for _ in range(n_worlds)]
     successes: list[list[bool]] = [[] for _ in range(n_worlds)]
     while any(len(lengths[b]) < n_episodes for b in range(n_worlds)):
         step = team_env.step(model.predict_normalized(obs, deterministic=deterministic))
-        ep_rewards += step.joint_reward
+        ep_rewards += step.joint_reward  # 0 for an agent out of the episode
         ep_lengths += 1
+        ep_agent_lengths += step.active  # each agent's own steps, as in evaluate_team
         for b in np.flatnonzero(step.dones):
             if b < n_worlds and len(lengths[b]) < n_episodes:
                 rewards[b].append(ep_rewards[b].copy())
                 lengths[b].append(int(ep_lengths[b]))
+                agent_lengths[b].append(ep_agent_lengths[b].copy())
                 successes[b].append(bool(step.success[b]))
             ep_rewards[b] = 0.0
             ep_lengths[b] = 0
+            ep_agent_lengths[b] = 0
         obs = step.observations
     return [
         TeamEvaluation(
@@ -213,6 +234,7 @@ def _play_worlds(
             episode_lengths=np.asarray(lengths[b], dtype=np.int64),
             successes=np.asarray(successes[b], dtype=bool),
             agents=list(team_env.agents),
+            agent_lengths=np.asarray(agent_lengths[b], dtype=np.int64).reshape(-1, n_agents),
         )
         for b in range(n_worlds)
     ]

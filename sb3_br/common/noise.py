@@ -53,3 +53,11 @@ def draw_noise(noise: ActionNoise, rng: AgentRNG) -> np.ndarray:
         return np.stack([normal(n._mu, n._sigma).astype(n._dtype) for n in noise.noises])
     with rng:
         return noise()
+
+
+def reset_finished(noise: ActionNoise | None, worlds: np.ndarray) -> None:
+    """Reset the noise of the worlds whose episode just ended (SB3 resets a process at its episode's end)."""
+    if isinstance(noise, VectorizedActionNoise):
+        noise.reset(worlds.tolist())
+    elif noise is not None:
+        noise.reset()

@@ -17,23 +17,40 @@ import numpy as np
 import torch as th
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList, ConvertCallback, ProgressBarCallback
 from stable_baselines3.common.logger import Logger
-from stable_baselines3.common.noise import ActionNoise, VectorizedActionNoise
+from stable_baselines3.common.noise import ActionNoise
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
-from stable_baselines3.common.type_aliases import MaybeCallback, TrainFrequencyUnit
+from stable_baselines3.common.type_aliases import MaybeCallback
 from stable_baselines3.common.utils import configure_logger
 
 from sb3_br.common import save_load
-from sb3_br.common.agent_view import AgentSpaceEnv, PrefixedLogger, store_own_transition
+from sb3_br.common.agent_view import (
+    AgentSpaceEnv,
+    PendingRows,
+    PrefixedLogger,
+    check_agents_may_leave,
+    sample_action,
+    store_step,
+)
+from sb3_br.common.episodes import RunningEpisodes, record_rollout
 from sb3_br.common.layout import AgentLayout
-from sb3_br.common.noise import draw_noise, noise_per_world
+from sb3_br.common.noise import noise_per_world, reset_finished
 from sb3_br.common.rng import AgentRNG
+from sb3_br.common.schedule import TrainSchedule
 from sb3_br.common.utils import with_defaults
 from sb3_br.common.vec_env import MultiAgentVecEnv, TeamStep, as_team_env
 
 # Keyword arguments that belong to the team, never forwarded to a learner as such.
 _TEAM_KWARGS = ("seed", "verbose", "tensorboard_log", "device")
-# Team attributes that are rebuilt on load, not saved: the env, the learners (saved one by one), the logger.
-_NOT_SAVED = ("env", "agents", "_logger", "_last_obs", "ep_info_buffer")
+# Team attributes that are rebuilt on load, not saved: the env, the learners (saved one by one), the logger,
+# and the (at most B - 1 per agent) transitions waiting for a whole buffer row.
+_NOT_SAVED = ("env", "agents", "_logger", "_last_obs", "ep_info_buffer", "_pending_rows")
+
+
+def _own_copy(kwargs: dict[str, Any]) -> dict[str, Any]:
+    """Keyword arguments a learner may keep and change: its own dicts (SB3 writes ``use_sde``
+    into ``policy_kwargs``) and its own noise process (a shared one would couple the agents'
+    exploration), never the caller's."""
+    return {k: copy.deepcopy(v) if isinstance(v, (dict, ActionNoise)) else v for k, v in kwargs.items()}
 
 
 class TeamAlgorithm:
@@ -43,7 +60,8 @@ class TeamAlgorithm:
     :param env: a PettingZoo ``ParallelEnv`` with Box spaces, an ``envs.make_vec`` batch, or a
         :class:`~sb3_br.common.vec_env.MultiAgentVecEnv`
     :param agent_kwargs: per-agent overrides of the learner keyword arguments, agent -> dict
-    :param seed: team seed; agent i's learner is seeded ``seed + i`` and the env ``seed``
+    :param seed: team seed; agent i's learner is seeded ``seed + i`` and the env ``seed``, once per
+        model as SB3 does (at the first reset; a later ``learn()`` continues the env's stream)
     :param verbose: 0 silent, 1 progress logs (stdout), 2 debug
     :param tensorboard_log: folder for TensorBoard logs (``None``: none)
     :param device: torch device of every learner
@@ -56,6 +74,13 @@ class TeamAlgorithm:
     (``(k, "step")``) or finished episodes (``(k, "episode")``) summed over all worlds, and every
     ``k`` of them trigger one round of ``gradient_steps``: with B worlds the update-to-data ratio
     is the same as with one (SB3 instead refuses episodic ``train_freq`` with several envs).
+
+    Agents that finish early (PettingZoo removes them from ``env.agents``): the team stores such an
+    agent's last transition (with its terminal observation), then asks it for no action and stores
+    nothing for it until its world's episode ends; meanwhile the others see zeros in its slot of
+    the joint action and a reward of 0 for it. Each agent's return and length are its own
+    (``ep_info_buffer`` entries hold ``r_agents`` and ``l_agents``). The centralized teams (MADDPG,
+    MASAC) read every agent's buffer at the same row and refuse such envs.
     """
 
     learner_class: ClassVar[type[OffPolicyAlgorithm]]
@@ -87,6 +112,8 @@ class TeamAlgorithm:
         self.agent_kwargs = dict(agent_kwargs or {})
         self.env: MultiAgentVecEnv | None = None
         self.agents: dict[str, OffPolicyAlgorithm] = {}
+        # The env is seeded at its first reset only (SB3's set_random_seed, once per model).
+        self._env_seed: int | None = seed
         self.num_timesteps = 0
         self._total_timesteps = 0
         self._num_timesteps_at_start = 0
@@ -96,6 +123,7 @@ class TeamAlgorithm:
         self.ep_info_buffer: deque[dict[str, Any]] = deque(maxlen=self.stats_window_size)
         self._logger: Logger | None = None
         self._last_obs: dict[str, np.ndarray] | None = None
+        self._pending_rows: dict[str, PendingRows] | None = None
         if env is not None:
             self._set_spaces_from(as_team_env(env))
         if _init_setup_model:
@@ -133,11 +161,8 @@ class TeamAlgorithm:
         for key in _TEAM_KWARGS:
             if key in kwargs:
                 raise ValueError(f"{key!r} is a team-level argument; pass it to the team, not per agent ({agent!r}).")
-        # Each agent gets its own noise process: a shared one would couple their exploration.
-        if isinstance(kwargs.get("action_noise"), ActionNoise):
-            kwargs["action_noise"] = copy.deepcopy(kwargs["action_noise"])
         kwargs.pop("stats_window_size", None)
-        return kwargs
+        return _own_copy(kwargs)
 
     def _setup_model(self) -> None:
         assert self.env is not None
@@ -167,7 +192,9 @@ class TeamAlgorithm:
             learner.policy.set_training_mode(False)
         if self.verbose >= 1:
             device = next(iter(self.agents.values())).device
-            print(f"{type(self).__name__}: {self.n_agents} agents on {self.n_envs} world(s), device {device}")
+            # A team loaded without an env has no worlds yet (predict only, until set_env).
+            worlds = f"{self.n_envs} world(s)" if self.env is not None else "no env"
+            print(f"{type(self).__name__}: {self.n_agents} agents on {worlds}, device {device}")
 
     # ------------------------------------------------------------------ SB3 protocol
     @property
@@ -221,24 +248,6 @@ class TeamAlgorithm:
         self._last_obs = None
 
     # ------------------------------------------------------------------ acting
-    def _sample_action(self, learner: OffPolicyAlgorithm, obs: np.ndarray) -> np.ndarray:
-        """Exploration action of one agent for every world, normalized to [-1, 1].
-
-        Every draw comes from the agent's own streams. The policy is called directly: SB3's
-        ``predict`` walks every module to set eval mode on each call, which here cost more than
-        the forward. The policies' action space is the normalized box, so no unscaling is needed.
-        """
-        dim = int(np.prod(learner.action_space.shape))
-        rng = learner.team_rng
-        if learner.num_timesteps < learner.learning_starts:
-            return rng.np_random.uniform(-1.0, 1.0, size=(len(obs), dim)).astype(np.float32)
-        with rng.scope(numpy=False), th.no_grad():
-            action = learner.policy._predict(th.as_tensor(obs, device=learner.device), deterministic=False)
-        action = action.cpu().numpy().astype(np.float32).reshape(len(obs), dim)
-        if learner.action_noise is not None:
-            action = np.clip(action + draw_noise(learner.action_noise, rng), -1.0, 1.0)
-        return action
-
     def predict_normalized(self, observation: dict[str, np.ndarray], deterministic: bool = False) -> dict[str, np.ndarray]:
         """Actions of every agent, each from its own observation only, in the normalized box [-1, 1]:
         what a :class:`~sb3_br.common.vec_env.MultiAgentVecEnv` steps with (evaluation calls this).
@@ -316,16 +325,20 @@ class TeamAlgorithm:
         self._total_timesteps = total_timesteps
         self._num_timesteps_at_start = self.num_timesteps
         if reset_num_timesteps or self._last_obs is None:
-            self._last_obs = self.env.reset(seed=self.seed)
-            self._ep_rewards = np.zeros((self.n_envs, self.n_agents), dtype=np.float64)
-            self._ep_lengths = np.zeros(self.n_envs, dtype=np.int64)
-            self._train_counters = {name: 0 for name in self.agent_names}
-            self._since_train = {name: 0 for name in self.agent_names}
+            # Seeded once per model (SB3): a later learn() goes on with the env's stream, new starts.
+            seed, self._env_seed = self._env_seed, None
+            self._last_obs = self.env.reset(seed=seed)
+            self._episodes = RunningEpisodes(self.n_envs, self.n_agents)
+            self._schedule = TrainSchedule(self.agent_names)
+        if self._pending_rows is None:
+            self._pending_rows = {name: PendingRows(self.n_envs) for name in self.agent_names}
         self.set_logger(configure_logger(self.verbose, self.tensorboard_log, tb_log_name, reset_num_timesteps))
         for learner in self.agents.values():
             learner.num_timesteps = self.num_timesteps
             learner._total_timesteps = total_timesteps
             learner.action_noise = noise_per_world(learner.action_noise, self.n_envs)
+            if learner.action_noise is not None:
+                learner.action_noise.reset()  # as SB3's _setup_learn
         self._eval_mode()
         return total_timesteps, self._init_callback(callback, progress_bar)
 
@@ -363,86 +376,49 @@ class TeamAlgorithm:
         """Act, step the worlds, store, and train the agents that are due. False stops training."""
         assert self.env is not None and self._last_obs is not None
         obs = self._last_obs
+        active = self.env.active
         actions = {}
-        for name in self.agent_names:
-            actions[name] = self._sample_action(self.agents[name], obs[name])
+        for i, name in enumerate(self.agent_names):
+            actions[name] = sample_action(self.agents[name], obs[name], active[:, i])
         step = self.env.step(actions)
         self.num_timesteps += self.n_envs
         for learner in self.agents.values():
             learner.num_timesteps = self.num_timesteps
-        self._store_transitions(obs, step)
         # The names SB3's collect_rollouts hands its callbacks (StopTrainingOnMaxEpisodes reads `dones`).
         new_obs, rewards, dones, infos = step.observations, step.joint_reward, step.dones, step.infos
         callback.update_locals(locals())
+        # SB3's order: the callback sees the step before it is stored, so stopping stores nothing more.
         if not callback.on_step():
             return False
+        if not step.active.all():
+            # The centralized family reads row (k, b) of every agent's buffer as one joint transition
+            # (CentralizedTeam._centralized_batch), so every buffer must hold every row.
+            check_agents_may_leave(type(self).__name__, hasattr(self, "_centralized_batch"), self.agents, step)
+        assert self._pending_rows is not None
+        store_step(self.agents, self.layouts, self._pending_rows, obs, step)
         n_finished = self._update_episodes(step, log_interval)
         self._last_obs = step.observations
-        due = self._due_gradient_steps(n_finished)
+        due = self._schedule.due(self.agents, self.n_envs, n_finished, self.num_timesteps)
         if due:
             callback.on_rollout_end()
             self.train_agents(due)
             callback.on_rollout_start()
         return True
 
-    def _store_transitions(self, obs: dict[str, np.ndarray], step: TeamStep) -> None:
-        """Put each agent's transition in its own buffer (what it may see, nothing more)."""
-        for name in self.agent_names:
-            learner = self.agents[name]
-            store = getattr(learner, "store_team_transition", None)
-            if store is not None:
-                store(obs[name], step.next_observations[name], step.joint_action, step.joint_reward,
-                      step.terminated, step.truncated)
-            else:
-                store_own_transition(learner, self.layouts[name], obs[name], step.next_observations[name],
-                                     step.joint_action, step.joint_reward, step.terminated, step.truncated)
-
     def _update_episodes(self, step: TeamStep, log_interval: int | None) -> int:
         """Episode statistics, noise resets and log dumps for worlds that just finished."""
-        self._ep_rewards += step.joint_reward
-        self._ep_lengths += 1
-        done = np.flatnonzero(step.dones)
+        done, finished = self._episodes.update(step)
         if len(done) == 0:
             return 0
-        for b in done:
-            success = bool(step.success[b])
-            self.ep_info_buffer.append(
-                {"r": float(self._ep_rewards[b].mean()), "l": int(self._ep_lengths[b]), "success": success,
-                 "r_agents": self._ep_rewards[b].copy()}
-            )
-            self.n_success_episodes += int(success)
-        self._ep_rewards[done] = 0.0
-        self._ep_lengths[done] = 0
+        self.ep_info_buffer.extend(finished)
+        self.n_success_episodes += sum(int(info["success"]) for info in finished)
         for learner in self.agents.values():
-            noise = learner.action_noise
-            if isinstance(noise, VectorizedActionNoise):
-                noise.reset(done.tolist())
-            elif noise is not None:
-                noise.reset()
+            reset_finished(learner.action_noise, done)
         before = self._episode_num
         self._episode_num += len(done)
         if log_interval and before // log_interval != self._episode_num // log_interval:
             self.dump_logs()
         return len(done)
-
-    def _due_gradient_steps(self, n_finished: int) -> dict[str, int]:
-        """Gradient steps each agent owes now, from its own ``train_freq``/``gradient_steps``."""
-        due = {}
-        for name, learner in self.agents.items():
-            freq = learner.train_freq
-            self._since_train[name] += self.n_envs
-            self._train_counters[name] += self.n_envs if freq.unit == TrainFrequencyUnit.STEP else n_finished
-            rounds, self._train_counters[name] = divmod(self._train_counters[name], freq.frequency)
-            if rounds == 0:
-                continue
-            # gradient_steps=-1: as many steps as transitions collected since the last round (SB3).
-            since, self._since_train[name] = self._since_train[name], 0
-            if self.num_timesteps <= learner.learning_starts:
-                continue
-            steps = learner.gradient_steps * rounds if learner.gradient_steps >= 0 else since
-            if steps > 0:
-                due[name] = steps
-        return due
 
     def train_agents(self, gradient_steps: dict[str, int] | int, agents: list[str] | None = None) -> None:
         """Run each agent's own SB3 ``train()`` from its own buffer, in its own random stream.
@@ -467,14 +443,7 @@ class TeamAlgorithm:
         fps = int((self.num_timesteps - self._num_timesteps_at_start) / elapsed)
         log = self.logger
         log.record("time/episodes", self._episode_num, exclude="tensorboard")
-        if self.ep_info_buffer:
-            infos = list(self.ep_info_buffer)
-            log.record("rollout/ep_rew_mean", float(np.mean([e["r"] for e in infos])))
-            log.record("rollout/ep_len_mean", float(np.mean([e["l"] for e in infos])))
-            log.record("rollout/success_rate", float(np.mean([e["success"] for e in infos])))
-            per_agent = np.mean([e["r_agents"] for e in infos], axis=0)
-            for name, value in zip(self.agent_names, per_agent):
-                log.record(f"rollout/{name}/ep_rew_mean", float(value))
+        record_rollout(log, self.ep_info_buffer, self.agent_names)
         log.record("rollout/n_success_episodes", self.n_success_episodes)
         log.record("time/fps", fps)
         log.record("time/time_elapsed", int(elapsed), exclude="tensorboard")
@@ -518,9 +487,11 @@ class TeamAlgorithm:
             )
         team = cls.__new__(cls)
         team.__dict__.update(saved.state)
-        team.__dict__.update(env=None, agents={}, _logger=None, _last_obs=None)
+        team.__dict__.update(env=None, agents={}, _logger=None, _last_obs=None, _pending_rows=None)
         team.device = device
         team.ep_info_buffer = deque(maxlen=team.stats_window_size)
+        # SB3's load seeds the env it is given (its _setup_model); without one, nothing is seeded.
+        team._env_seed = team.seed if env is not None else None
         if env is not None:
             team_env = as_team_env(env)
             team._check_env(team_env)
@@ -529,8 +500,9 @@ class TeamAlgorithm:
             space_env = None
             if team.env is not None:
                 space_env = AgentSpaceEnv(team.observation_spaces[name], team.action_spaces[name], team.n_envs, name)
+            # SB3's load puts its kwargs on the learner as they are: each agent gets its own copy.
             team.agents[name] = team.learner_class.load(
-                io.BytesIO(saved.agent_files[name]), env=space_env, device=device, **kwargs
+                io.BytesIO(saved.agent_files[name]), env=space_env, device=device, **_own_copy(kwargs)
             )
         team.set_logger(team.logger)
         team._eval_mode()

@@ -14,6 +14,11 @@ normalized box [-1, 1]^d (what SB3 learners act and store in) to the env's own b
 the runner a :class:`TeamStep`: per agent its own observation batch, the joint action and the joint
 reward in agent order, termination and truncation kept apart, and the true next observation of
 worlds that just finished (their terminal observation), ready for the replay buffers.
+
+Agents may finish before the others, as the PettingZoo parallel API allows (an agent that
+terminates or is truncated leaves ``env.agents``): the view tracks, per world, which agents are
+still in the episode (:attr:`MultiAgentVecEnv.active`), hands each agent's own termination and
+truncation flags over, and ends a world's episode when its last agent is done.
 """
 
 from __future__ import annotations
@@ -50,15 +55,22 @@ class TeamStep:
     """One joint step of B worlds, as the team runner consumes it.
 
     :param observations: agent -> (B, obs_dim) observation to act on next; for worlds that finished
-        this step, the first observation of their new episode.
+        this step, the first observation of their new episode; zeros for an agent that is out of
+        its world's episode.
     :param next_observations: agent -> (B, obs_dim) observation reached by this step: equal to
-        ``observations`` except for finished worlds, where it is the terminal observation.
-        This is the ``s_i'`` a replay buffer stores.
-    :param joint_action: (B, sum_j d_j) normalized actions in [-1, 1], concatenated in agent order.
-    :param joint_reward: (B, N) rewards in agent order.
-    :param terminated: (B,) the episode ended in a terminal state (no bootstrap).
-    :param truncated: (B,) the episode was cut by a time limit (bootstrap through it).
+        ``observations`` except where the agent's episode ended, where it is its terminal
+        observation. This is the ``s_i'`` a replay buffer stores (zeros where the agent was out).
+    :param joint_action: (B, sum_j d_j) normalized actions in [-1, 1], concatenated in agent order;
+        zeros in the slot of an agent that was out of the episode.
+    :param joint_reward: (B, N) rewards in agent order; 0 for an agent that was out of the episode.
+    :param terminated: (B,) the world's episode ended this step and its last step was a terminal
+        state for some agent (no bootstrap).
+    :param truncated: (B,) the world's episode ended this step by a time limit only.
     :param success: (B,) the env's ``success`` info where it reports one, else False.
+    :param active: (B, N) the agents that acted this step: in their world's episode before it.
+    :param agent_terminated: (B, N) agent i reached a terminal state this step (no bootstrap for
+        its transition).
+    :param agent_truncated: (B, N) agent i was cut by a time limit this step (bootstrap through it).
     :param infos: the source env's infos, agent -> dict (arrays for batched sources).
     """
 
@@ -69,12 +81,20 @@ class TeamStep:
     terminated: np.ndarray
     truncated: np.ndarray
     success: np.ndarray
+    active: np.ndarray
+    agent_terminated: np.ndarray
+    agent_truncated: np.ndarray
     infos: dict[str, Any] = field(default_factory=dict)
 
     @property
     def dones(self) -> np.ndarray:
         """(B,) worlds whose episode ended this step, for whatever reason."""
         return self.terminated | self.truncated
+
+    @property
+    def agent_dones(self) -> np.ndarray:
+        """(B, N) agents whose own episode ended this step (the world's may go on)."""
+        return self.agent_terminated | self.agent_truncated
 
 
 def _check_box(agent: str, space: spaces.Space, what: str) -> spaces.Box:
@@ -136,24 +156,82 @@ class _SingleParallelBatch:
         return self._batch(obs), {a: {k: np.asarray([v]) for k, v in infos.get(a, {}).items()} for a in obs}
 
     def step(self, actions: dict[str, np.ndarray]) -> tuple[dict, dict, dict, dict, dict]:
-        obs, rew, term, trunc, info = self.env.step({a: actions[a][0] for a in self.possible_agents})
-        missing = [a for a in self.possible_agents if a not in obs]
+        # Only the agents still in the episode act (PettingZoo removes the others from env.agents).
+        live = list(self.env.agents)
+        obs, rew, term, trunc, info = self.env.step({a: actions[a][0] for a in live})
+        missing = [a for a in live if a not in obs]
         if missing:
-            raise ValueError(f"Agents {missing} left the episode early; a team needs every agent until the end.")
-        next_obs = self._batch(obs)
-        done = {a: bool(term[a] or trunc[a]) for a in self.possible_agents}
-        if len(set(done.values())) > 1:
-            raise ValueError(f"Agents must finish their episode together, got done flags {done}.")
+            raise ValueError(f"Agents {missing} were in env.agents but the env's step returned no observation for them.")
+        done = {a: bool(term[a] or trunc[a]) for a in live}
+        unflagged = [a for a in live if not done[a] and a not in self.env.agents]
+        if unflagged:
+            raise ValueError(f"Agents {unflagged} left env.agents without a termination or truncation flag.")
+        # An agent out of the episode: zero observation and reward, no flags (the team masks it out).
+        zeros = {a: np.zeros(self.observation_space(a).shape, dtype=np.float32) for a in self.possible_agents}
+        next_obs = self._batch({a: obs.get(a, zeros[a]) for a in self.possible_agents})
         infos: dict[str, dict] = {}
         for a in self.possible_agents:
             infos[a] = {k: np.asarray([v]) for k, v in info.get(a, {}).items() if np.isscalar(v)}
             infos[a]["terminal_observation"] = next_obs[a]
-        if any(done.values()):
+        if all(done.values()):  # the last agents are done: the world's episode ends
             next_obs, _ = self.reset()
-        rewards = {a: np.asarray([rew[a]], dtype=np.float32) for a in self.possible_agents}
-        terms = {a: np.asarray([term[a]], dtype=bool) for a in self.possible_agents}
-        truncs = {a: np.asarray([trunc[a]], dtype=bool) for a in self.possible_agents}
+        rewards = {a: np.asarray([rew.get(a, 0.0)], dtype=np.float32) for a in self.possible_agents}
+        terms = {a: np.asarray([bool(term.get(a, False))]) for a in self.possible_agents}
+        truncs = {a: np.asarray([bool(trunc.get(a, False))]) for a in self.possible_agents}
         return next_obs, rewards, terms, truncs, infos
+
+    def close(self) -> None:
+        self.env.close()
+
+
+class _FixedAgentSet(ParallelEnv):
+    """One copy of a parallel env with every possible agent in every step, as SuperSuit's vector
+    wrapper needs it (``pettingzoo_env_to_vec_env_v1`` asserts that no agent ever leaves).
+
+    An agent that left the episode gets a zero observation, reward 0 and a termination flag that
+    stays set, so that SuperSuit ends the copy's episode (and resets it) when the last agent is
+    done; :class:`MultiAgentVecEnv` masks the flags of agents already out. SuperSuit's own
+    ``black_death_v3`` is not used: in SuperSuit 3.11 it reports one flag for all agents (an
+    agent's own termination is lost), and it ends an episode only when every agent is both
+    terminated and truncated, one step late with zero observations (fixed upstream in
+    Farama-Foundation/SuperSuit#265, still without per-agent flags).
+    """
+
+    def __init__(self, env: ParallelEnv) -> None:
+        self.env = env
+        self.possible_agents = list(env.possible_agents)
+        self.agents = list(self.possible_agents)
+        self.metadata = getattr(env, "metadata", {})
+        self.render_mode = getattr(env, "render_mode", None)
+
+    def observation_space(self, agent: str) -> spaces.Space:
+        return self.env.observation_space(agent)
+
+    def action_space(self, agent: str) -> spaces.Space:
+        return self.env.action_space(agent)
+
+    def _fill(self, obs: dict[str, Any]) -> dict[str, Any]:
+        return {a: obs[a] if a in obs else np.zeros(self.observation_space(a).shape, np.float32) for a in self.possible_agents}
+
+    def reset(self, seed: int | None = None, options: dict | None = None) -> tuple[dict, dict]:
+        obs, infos = self.env.reset(seed=seed, options=options)
+        self.agents = list(self.possible_agents)
+        return self._fill(obs), {a: infos.get(a, {}) for a in self.possible_agents}
+
+    def step(self, actions: dict[str, Any]) -> tuple[dict, dict, dict, dict, dict]:
+        live = list(self.env.agents)
+        obs, rew, term, trunc, info = self.env.step({a: actions[a] for a in live})
+        missing = [a for a in live if a not in obs]
+        if missing:
+            raise ValueError(f"Agents {missing} were in env.agents but the env's step returned no observation for them.")
+        terms = {a: bool(term[a]) if a in live else True for a in self.possible_agents}
+        truncs = {a: bool(trunc[a]) if a in live else False for a in self.possible_agents}
+        rewards = {a: float(rew[a]) if a in live else 0.0 for a in self.possible_agents}
+        infos = {a: dict(info.get(a, {})) if a in live else {} for a in self.possible_agents}
+        return self._fill(obs), rewards, terms, truncs, infos
+
+    def render(self) -> Any:
+        return self.env.render()
 
     def close(self) -> None:
         self.env.close()
@@ -165,8 +243,9 @@ class _SuperSuitBatch:
     SuperSuit lays the copies out copy-major, agent-minor ((n_envs * N, ...)); this class reshapes
     that to one batch per agent. Known gaps handled here: it needs identical spaces for every
     agent (checked with a clear error before SuperSuit's bare assert), it puts the terminal
-    observation in each slot's info only when the copy finished, and its SB3 wrapper would fold
-    truncation into ``done``; the gymnasium base class used here keeps the two apart.
+    observation in each slot's info only when the copy finished, its SB3 wrapper would fold
+    truncation into ``done`` (the gymnasium base class used here keeps the two apart), and it
+    refuses agents that leave the episode early (each copy is wrapped in :class:`_FixedAgentSet`).
     """
 
     def __init__(self, env: ParallelEnv, n_envs: int) -> None:
@@ -186,7 +265,9 @@ class _SuperSuitBatch:
         self.metadata = getattr(env, "metadata", {})
         self.n_agents = len(self.possible_agents)
         self.num_envs = n_envs
-        self.venv = ss.concat_vec_envs_v1(ss.pettingzoo_env_to_vec_env_v1(env), n_envs, num_cpus=0, base_class="gymnasium")
+        self.venv = ss.concat_vec_envs_v1(
+            ss.pettingzoo_env_to_vec_env_v1(_FixedAgentSet(env)), n_envs, num_cpus=0, base_class="gymnasium"
+        )
 
     def observation_space(self, agent: str) -> spaces.Space:
         return self._obs_space
@@ -235,6 +316,12 @@ class MultiAgentVecEnv:
     Every agent's action space, as learners see it, is ``Box(-1, 1, shape)``; :meth:`step` maps it
     to the env's own bounds (``low + (a + 1) / 2 * (high - low)``), so an env acting in [0, 1] (mpe2)
     and one acting in [-1, 1] look the same to the learners and to the replay buffers.
+
+    Agents that finish early: an agent whose termination or truncation flag is set leaves its
+    world's episode (:attr:`active` turns False for it) and comes back when the world's episode
+    ends, i.e. when its last agent is done. While out, its observation is zeros, its slot of the
+    joint action zeros (whatever action is passed for it) and its reward 0. A batched source must
+    start a world's next episode exactly then (``envs.make_vec`` ends all agents together).
     """
 
     def __init__(self, env: ParallelEnv | BatchedParallelEnv | Callable[[], ParallelEnv], n_envs: int = 1) -> None:
@@ -249,6 +336,7 @@ class MultiAgentVecEnv:
         else:
             if callable(env) and not isinstance(env, ParallelEnv):
                 env = env()
+            _refuse_black_death(env)
             if not isinstance(env, ParallelEnv):
                 raise ValueError(
                     f"Expected a PettingZoo ParallelEnv, an envs.make_vec batch or a callable making a ParallelEnv, "
@@ -268,6 +356,7 @@ class MultiAgentVecEnv:
         self.action_dims = [int(np.prod(self.action_spaces[a].shape)) for a in self.agents]
         self._low = {a: s.low.astype(np.float32) for a, s in self.env_action_spaces.items()}
         self._half_range = {a: ((s.high - s.low) / 2.0).astype(np.float32) for a, s in self.env_action_spaces.items()}
+        self._active = np.ones((self.num_envs, self.n_agents), dtype=bool)
 
     @property
     def n_agents(self) -> int:
@@ -290,10 +379,16 @@ class MultiAgentVecEnv:
         """Map an action in the env's bounds for ``agent`` to [-1, 1] (inverse of :meth:`unscale_action`)."""
         return (np.asarray(action, dtype=np.float32) - self._low[agent]) / self._half_range[agent] - 1.0
 
+    @property
+    def active(self) -> np.ndarray:
+        """(B, N) the agents in their world's episode, i.e. those that act at the next step."""
+        return self._active.copy()
+
     def reset(self, seed: int | None = None) -> dict[str, np.ndarray]:
         """Reset every world; return agent -> (B, obs_dim) float32 observations."""
         _check_seed(seed)
         obs, _ = self.source.reset(seed=seed)
+        self._active = np.ones((self.num_envs, self.n_agents), dtype=bool)
         return {a: np.asarray(obs[a], dtype=np.float32) for a in self.agents}
 
     def _check_actions(self, actions: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
@@ -334,32 +429,52 @@ class MultiAgentVecEnv:
         return checked
 
     def step(self, actions: dict[str, np.ndarray]) -> TeamStep:
-        """Step every world with normalized actions (agent -> (B, d) in [-1, 1])."""
+        """Step every world with normalized actions (agent -> (B, d) in [-1, 1]).
+
+        An agent out of its world's episode (:attr:`active` False) is not stepped: its action is
+        replaced by zeros, in the joint action too.
+        """
         actions = self._check_actions(actions)
+        active = self._active
+        for i, a in enumerate(self.agents):
+            actions[a][~active[:, i]] = 0.0
         env_actions = {a: self.unscale_action(a, actions[a]) for a in self.agents}
         obs, rewards, terms, truncs, infos = self.source.step(env_actions)
-        observations = {a: np.asarray(obs[a], dtype=np.float32) for a in self.agents}
-        next_observations = {
-            a: np.asarray(infos.get(a, {}).get("terminal_observation", observations[a]), dtype=np.float32)
-            for a in self.agents
-        }
-        term = np.stack([np.asarray(terms[a], dtype=bool) for a in self.agents], axis=1)
-        trunc = np.stack([np.asarray(truncs[a], dtype=bool) for a in self.agents], axis=1)
-        # A world ends for the whole team; a terminal state on any agent means no bootstrap.
-        terminated = term.any(axis=1)
-        truncated = trunc.any(axis=1) & ~terminated
-        first = infos.get(self.agents[0], {})
-        success = np.asarray(first.get("success", np.zeros(self.num_envs, dtype=bool)), dtype=bool).reshape(-1)
+        # Each agent's own flags, only where it acted; a time limit on a terminal step is a termination.
+        term = np.stack([np.asarray(terms[a], dtype=bool).reshape(-1) for a in self.agents], axis=1) & active
+        trunc = np.stack([np.asarray(truncs[a], dtype=bool).reshape(-1) for a in self.agents], axis=1) & active & ~term
+        remaining = active & ~(term | trunc)
+        world_done = ~remaining.any(axis=1)
+        # A world's episode ends with its last agent; its last step says how it ended.
+        terminated = world_done & term.any(axis=1)
+        truncated = world_done & ~terminated
+        self._active = remaining | world_done[:, None]
+        observations, next_observations, joint_reward = {}, {}, []
+        for i, a in enumerate(self.agents):
+            o = np.asarray(obs[a], dtype=np.float32)
+            nxt = np.asarray(infos.get(a, {}).get("terminal_observation", o), dtype=np.float32)
+            observations[a], next_observations[a] = _zero_where_out(o, self._active[:, i]), _zero_where_out(nxt, active[:, i])
+            joint_reward.append(np.where(active[:, i], np.asarray(rewards[a], dtype=np.float32).reshape(-1), 0.0))
         return TeamStep(
             observations=observations,
             next_observations=next_observations,
             joint_action=np.concatenate([actions[a].reshape(self.num_envs, -1) for a in self.agents], axis=1),
-            joint_reward=np.stack([np.asarray(rewards[a], dtype=np.float32) for a in self.agents], axis=1),
+            joint_reward=np.stack(joint_reward, axis=1).astype(np.float32),
             terminated=terminated,
             truncated=truncated,
-            success=success,
+            success=self._success(infos),
+            active=active.copy(),
+            agent_terminated=term,
+            agent_truncated=trunc,
             infos=infos,
         )
+
+    def _success(self, infos: dict[str, Any]) -> np.ndarray:
+        """(B,) the ``success`` info of the first agent that reports one (an agent out reports none)."""
+        for a in self.agents:
+            if "success" in infos.get(a, {}):
+                return np.asarray(infos[a]["success"], dtype=bool).reshape(-1)
+        return np.zeros(self.num_envs, dtype=bool)
 
     def render(self) -> Any:
         """Render the first world (the source env's ``render``)."""
@@ -372,6 +487,32 @@ class MultiAgentVecEnv:
         """Close the source env."""
         if hasattr(self.source, "close"):
             self.source.close()
+
+
+def _zero_where_out(batch: np.ndarray, keep: np.ndarray) -> np.ndarray:
+    """``batch`` (B, ...) with the rows of worlds where ``keep`` is False set to zero (copied only then)."""
+    if keep.all():
+        return batch
+    return np.where(keep.reshape(-1, *([1] * (batch.ndim - 1))), batch, 0.0).astype(np.float32)
+
+
+def _refuse_black_death(env: Any) -> None:
+    """SuperSuit's ``black_death_v3`` hides when each agent finished (see :class:`_FixedAgentSet`): refuse it."""
+    try:
+        from supersuit.multiagent_wrappers.black_death import black_death_par
+    except ImportError:  # without SuperSuit nobody wrapped it
+        return
+    inner = env
+    for _ in range(64):  # wrappers chain through .env; a loop in that chain stops here
+        if inner is None:
+            return
+        if isinstance(inner, black_death_par):
+            raise ValueError(
+                "The env is wrapped in supersuit.black_death_v3, which reports one done flag for all agents "
+                "(each agent's own termination is lost); pass the env itself: MultiAgentVecEnv handles agents "
+                "that leave the episode early."
+            )
+        inner = getattr(inner, "env", None)
 
 
 def as_team_env(env: Any, n_envs: int = 1) -> MultiAgentVecEnv:
