@@ -80,6 +80,19 @@ def test_load_without_env_predicts_in_env_bounds(tmp_path):
         loaded.learn(10)
 
 
+def test_load_without_env_of_a_model_trained_with_the_default_verbosity(tmp_path, capsys):
+    model = BRTD3("MlpPolicy", make_env("single"), seed=0, verbose=1, **TINY)
+    model.learn(30)
+    model.save(tmp_path / "m.zip")
+    loaded = BRTD3.load(tmp_path / "m.zip")  # what `sb3-br enjoy` and a deployment script do
+    assert "BRTD3: 2 agents on no env" in capsys.readouterr().out
+    obs = first_obs(make_env("single"))
+    for name, act in loaded.predict(obs, deterministic=True)[0].items():
+        np.testing.assert_array_equal(act, model.predict(obs, deterministic=True)[0][name])
+    loaded.set_env(make_env("single"))
+    loaded.learn(10)
+
+
 def test_load_refuses_env_with_other_agents_or_spaces(tmp_path):
     model = BRTD3("MlpPolicy", make_env("single", n_agents=2), seed=0, **TINY)
     model.save(tmp_path / "m")

@@ -21,10 +21,13 @@ pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 @pytest.fixture(scope="module")
 def trained(tmp_path_factory: pytest.TempPathFactory) -> pathlib.Path:
-    """One tiny run of ``sb3-br train`` shared by the tests of this module; returns the cwd."""
+    """One tiny run of ``sb3-br train`` shared by the tests of this module; returns the cwd.
+
+    With the default verbosity, as a user runs it: the models it saves remember ``verbose=1``,
+    which ``enjoy`` (loading without an env) must cope with."""
     cwd = tmp_path_factory.mktemp("zoo")
     proc = run_cli(["train", "--algo", "br_td3", "--env", ENV_KEY, "-n", str(N_STEPS), "--seed", "3", "-f", "logs",
-                    "--save-freq", "100", "-tb", "tb", "--verbose", "0", *TINY_ENV, *TINY_PARAMS], cwd)
+                    "--save-freq", "100", "-tb", "tb", *TINY_ENV, *TINY_PARAMS], cwd)
     assert proc.returncode == 0, proc.stderr
     return cwd
 
@@ -54,14 +57,14 @@ def test_train_writes_the_rl_zoo_layout(trained: pathlib.Path):
         assert ev["results"].shape == (7, 1, 3) and ev["ep_lengths"].max() <= 10
     model = BRTD3.load(run / f"{ENV_KEY}.zip")
     assert model.num_timesteps == N_STEPS
-    # verbose 0 with -tb: TensorBoard events only, under {tb}/{env_key}/{Class}_1.
+    # -tb: TensorBoard events under {tb}/{env_key}/{Class}_1, beside the stdout logs of verbose 1.
     assert list((trained / "tb" / ENV_KEY / "BRTD3_1").glob("events.out.tfevents.*"))
 
 
 def test_second_run_gets_the_next_id(trained: pathlib.Path, capsys, monkeypatch):
     monkeypatch.chdir(trained)
     code, _, err = call_main(["train", "--algo", "br_td3", "--env", ENV_KEY, "-n", "20", "--seed", "0", "-f", "logs",
-                              "--eval-freq", "-1", "--verbose", "0", *TINY_ENV, *TINY_PARAMS], capsys)
+                              "--eval-freq", "-1", *TINY_ENV, *TINY_PARAMS], capsys)
     assert code == 0, err
     run = trained / "logs" / "br_td3" / f"{ENV_KEY}_2"
     assert (run / f"{ENV_KEY}.zip").is_file()
@@ -180,7 +183,7 @@ def test_bad_input_of_other_commands(tmp_path, capsys, monkeypatch, argv, messag
 def test_every_algorithm_trains_from_its_config(algo, tmp_path, capsys, monkeypatch):
     monkeypatch.chdir(tmp_path)
     code, _, err = call_main(["train", "--algo", algo, "--env", "CooperativeCollection-v0", "-n", "40", "--seed", "0",
-                              "--eval-freq", "20", "--n-envs", "2", "--verbose", "0", *TINY_ENV, *TINY_PARAMS], capsys)
+                              "--eval-freq", "20", "--n-envs", "2", *TINY_ENV, *TINY_PARAMS], capsys)
     assert code == 0, err
     run = tmp_path / "logs" / algo / "CooperativeCollection-v0_1"
     with np.load(run / "evaluations.npz") as ev:
