@@ -5,8 +5,12 @@ from __future__ import annotations
 import copy
 import os
 import pathlib
-import tempfile
+import re
+import secrets
+import socket
+import time
 from collections.abc import Callable, Mapping
+from contextlib import suppress
 from typing import IO, Any
 
 from gymnasium import spaces
@@ -39,15 +43,34 @@ def with_defaults(
     return merged
 
 
+# A writer's temporary file: ``.{target}.{host}-{pid}-{token}.tmp``, so that a later save can tell
+# whether its writer still runs. The host (dots dropped) keeps two machines on a shared disk apart.
+_HOST = re.sub(r"[^A-Za-z0-9-]", "", socket.gethostname())[:32] or "host"
+# A temporary file whose writer cannot be checked (another host; an older sb3-br's mkstemp name)
+# is left alone unless it is this old: no save takes a day.
+STALE_TMP_AGE_S = 24 * 3600
+
+
 def atomic_write(path: str | os.PathLike, write: Callable[[IO[bytes]], None]) -> pathlib.Path:
     """Call ``write(file)`` on a temporary file, then move it over ``path`` in one step.
 
     An interrupted write leaves the previous file intact, so a crash mid-run never breaks a
-    checkpoint, a log or a figure.
+    checkpoint, a log or a figure. The file gets the permissions ``open(path, "wb")`` would give
+    (``0o666`` less the umask: 0644 by default, as SB3's saves), not a temporary file's 0600.
+    Temporary files of ``path`` left behind by a killed writer (one whose process is gone, on this
+    host) are removed first; those of a writer still running are never touched.
     """
     path = pathlib.Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    _remove_stale_tmps(path)
+    flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_BINARY", 0)
+    while True:
+        tmp = path.with_name(f".{path.name}.{_HOST}-{os.getpid()}-{secrets.token_hex(4)}.tmp")
+        try:
+            fd = os.open(tmp, flags, 0o666)  # the kernel applies the umask, as for open(path, "wb")
+            break
+        except FileExistsError:  # a token drawn twice: draw another
+            continue
     try:
         with os.fdopen(fd, "wb") as f:
             write(f)
@@ -55,6 +78,43 @@ def atomic_write(path: str | os.PathLike, write: Callable[[IO[bytes]], None]) ->
             os.fsync(f.fileno())
         os.replace(tmp, path)
     except BaseException:
-        pathlib.Path(tmp).unlink(missing_ok=True)
+        tmp.unlink(missing_ok=True)
         raise
     return path
+
+
+def _remove_stale_tmps(path: pathlib.Path) -> None:
+    """Delete the temporary files of ``path`` whose writer is gone (see :func:`atomic_write`)."""
+    ours = re.compile(rf"\.{re.escape(path.name)}\.(?P<host>[A-Za-z0-9-]+)-(?P<pid>\d+)-[0-9a-f]{{8}}\.tmp")
+    legacy = re.compile(rf"\.{re.escape(path.name)}\.[a-z0-9_]{{8}}\.tmp")  # tempfile.mkstemp's names
+    try:
+        candidates = [p for p in path.parent.iterdir() if p.name.startswith(f".{path.name}.") and p.suffix == ".tmp"]
+    except OSError:
+        return
+    for tmp in candidates:
+        match = ours.fullmatch(tmp.name)
+        if match and match["host"] == _HOST and os.name == "posix":
+            stale = not _pid_alive(int(match["pid"]))
+        elif match or legacy.fullmatch(tmp.name):
+            try:
+                stale = time.time() - tmp.stat().st_mtime > STALE_TMP_AGE_S
+            except OSError:
+                continue
+        else:
+            continue  # not a temporary file of ours
+        if stale:
+            with suppress(OSError):  # another save may have removed it meanwhile
+                tmp.unlink()
+
+
+def _pid_alive(pid: int) -> bool:
+    """Whether process ``pid`` exists (POSIX: signal 0 checks without sending anything)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # exists, another user's
+        return True
+    except OSError:
+        return True  # cannot tell: keep its file
+    return True
