@@ -191,3 +191,54 @@ def test_kwargs_strings_are_evaluated_once(monkeypatch):
     trial = with_hyperparams(cfg, {"policy_kwargs": "dict(net_arch=[4])"})  # a tuning trial: its own string
     assert trial.model_kwargs([2, 2, 2], ["agent_0", "agent_1", "agent_2"])[1]["policy_kwargs"] == {"net_arch": [4]}
     assert calls == ["dict(net_arch=[8])", "dict(net_arch=[4])"]
+
+
+@pytest.mark.parametrize(
+    ("algo", "key", "good", "bad"),
+    [
+        ("br_td3", "gamma", [0, 0.5, 1, 1.0], [-0.01, 1.01, 2, float("nan"), float("inf"), 10**400]),
+        ("br_td3", "tau", [1e-9, 0.01, 1], [0, -0.1, 1.5, 5]),
+        ("br_td3", "learning_rate", [1e-4, 3, "lin_0.001", "lin_1e-3"], [0, -1e-3, "lin_0", "lin_-0.1", "lin_1e999"]),
+        ("br_td3", "learning_starts", [0, 100, 2.0], [-1, 0.5]),
+        ("br_td3", "gradient_steps", [-1, 0, 5], [-2, 1.5]),
+        ("br_td3", "target_policy_noise", [0, 0.2], [-0.2, float("inf")]),
+        ("br_td3", "target_noise_clip", [0, 0.5], [-0.5]),
+        ("br_td3", "n_steps", [1, 3], [0, -1]),
+        ("br_td3", "noise_std", [0, 0.1], [-0.1, float("nan")]),
+        ("br_td3", "eval_every_episodes", [0, 10], [-1]),
+        ("br_sac", "ent_coef", [0, 0.2, "auto", "auto_0.1"], [-0.1, "auto_0", "auto_-1", "auto_x", float("nan")]),
+        ("br_sac", "target_entropy", [-2.0, 0, "auto"], [float("nan"), float("-inf"), "high"]),
+        ("br_sac", "target_update_interval", [1, 2], [0]),
+        ("br_sac", "sde_sample_freq", [-1, 0, 4], [-2]),
+    ],
+)  # fmt: skip
+def test_hyperparameters_with_a_range_refuse_values_outside_it(algo, key, good, bad):
+    """gamma:2 or tau:5 used to train without a word; every hyperparameter with a range is checked."""
+    from sb3_br.algos import get_algo
+    from sb3_br.zoo.schema import validate_hyperparams
+
+    extra = {"noise_type": "normal"} if key == "noise_std" else {}
+    for value in good:
+        validate_hyperparams({key: value, **extra}, get_algo(algo), "-params")
+    for value in bad:
+        with pytest.raises(ZooError, match=rf"^-params: '{key}' must be .*, got ") as info:
+            validate_hyperparams({key: value, **extra}, get_algo(algo), "-params")
+        assert "\n" not in str(info.value)
+
+
+def test_per_agent_overrides_are_range_checked_too():
+    from sb3_br.algos import get_algo
+    from sb3_br.zoo.schema import validate_hyperparams
+
+    validate_hyperparams({"agent_kwargs": {"agent_1": {"gamma": 0.9, "own_key": 3}}}, get_algo("br_td3"), "f.yml")
+    with pytest.raises(ZooError, match=r"^f\.yml: agent_kwargs\['agent_1'\]: 'tau' must be a number in \(0, 1\], got 2"):
+        validate_hyperparams({"agent_kwargs": {"agent_1": {"tau": 2}}}, get_algo("br_td3"), "f.yml")
+    with pytest.raises(ZooError, match=r"agent_kwargs\['agent_0'\] must be a mapping of hyperparameters, got 3"):
+        validate_hyperparams({"agent_kwargs": {"agent_0": 3}}, get_algo("br_td3"), "f.yml")
+
+
+@pytest.mark.parametrize("algo", CONFIG_ALGOS)
+def test_every_shipped_entry_is_within_the_ranges(algo):
+    for env_key in read_yaml(CONFIG_DIR / f"{algo}.yml"):
+        if env_key != "default":
+            load_run_config(algo, env_key)  # validates every key of the entry, and of the default it extends

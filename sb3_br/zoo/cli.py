@@ -48,7 +48,8 @@ def _train_parser(sub: Any) -> None:
     p.add_argument("-conf", "--conf-file", default=None, help="YAML file instead of zoo_configs/{algo}.yml")
     p.add_argument("-f", "--log-folder", default="logs", help="log folder")
     p.add_argument("-tb", "--tensorboard-log", default="", help="TensorBoard log folder")
-    p.add_argument("-n", "--n-timesteps", type=int, default=-1, help="override the number of timesteps")
+    p.add_argument("-n", "--n-timesteps", type=int, default=None,
+                   help="override the number of timesteps (>= 1; default: the config's n_timesteps)")
     p.add_argument("--n-envs", type=int, default=None, help="override the number of worlds stepped together")
     p.add_argument("--seed", type=int, default=-1, help="random seed (-1: drawn at random)")
     p.add_argument("--eval-freq", type=int, default=None,
@@ -69,8 +70,9 @@ def _train_parser(sub: Any) -> None:
     t.add_argument("--n-trials", type=int, default=10, help="trials of this call (split over --n-jobs workers)")
     t.add_argument("--max-total-trials", type=int, default=None, help="cap on the study's trials, all workers")
     t.add_argument("--n-jobs", type=int, default=1, help="local worker processes on the storage")
-    t.add_argument("--sampler", default="tpe", choices=["tpe", "random"])
-    t.add_argument("--pruner", default="median", choices=["median", "halving", "none"])
+    t.add_argument("--sampler", default="tpe", choices=["tpe", "random"], help="Optuna sampler of the trials")
+    t.add_argument("--pruner", default="median", choices=["median", "halving", "none"],
+                   help="Optuna pruner that stops trials early on their intermediate evaluations")
     t.add_argument("--n-startup-trials", type=int, default=10, help="trials before the sampler and pruner act")
     t.add_argument("--n-evaluations", type=int, default=None, help="evaluations per trial (default: one per 100k steps)")
     t.add_argument("--storage", default=None,
@@ -82,17 +84,17 @@ def _train_parser(sub: Any) -> None:
 
 def _enjoy_parser(sub: Any) -> None:
     p = sub.add_parser("enjoy", help="replay a trained team: print episodes, optionally save a GIF")
-    p.add_argument("--algo", default="br_td3")
-    p.add_argument("--env", default="CooperativeCollection-v0")
-    p.add_argument("-f", "--log-folder", default="logs")
+    p.add_argument("--algo", default="br_td3", help="algorithm of the run (sb3_br.algos.ALGOS)")
+    p.add_argument("--env", default="CooperativeCollection-v0", help="env id or config variant of the run")
+    p.add_argument("-f", "--log-folder", default="logs", help="log folder of sb3-br train")
     p.add_argument("--exp-id", type=int, default=0, help="run number (0: latest)")
     p.add_argument("--load-best", action="store_true", help="load best_model.zip")
     p.add_argument("--load-checkpoint", type=int, default=None, help="load rl_model_{N}_steps.zip")
     p.add_argument("-n", "--n-timesteps", type=int, default=1000, help="steps to play")
     p.add_argument("--gif", default=None, metavar="PATH", help="save the played frames as a GIF")
     p.add_argument("--stochastic", action="store_true", help="sample actions instead of greedy ones")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--device", default="auto")
+    p.add_argument("--seed", type=int, default=0, help="seed of the env's first reset")
+    p.add_argument("--device", default="auto", help="torch device to load the model on (cpu, cuda, auto)")
     p.add_argument("--env-kwargs", nargs="+", metavar="KEY:VALUE", help="override the evaluation env kwargs")
     p.set_defaults(func=_enjoy)
 
@@ -113,11 +115,12 @@ def _export_parser(sub: Any) -> None:
 
 def _plot_parser(sub: Any) -> None:
     p = sub.add_parser("plot", help="learning curves from evaluations.npz as PNG")
-    p.add_argument("--algos", nargs="+", required=True)
-    p.add_argument("--env", default="CooperativeCollection-v0")
-    p.add_argument("-f", "--log-folder", default="logs")
-    p.add_argument("-o", "--output", default="curves.png")
-    p.add_argument("--metric", default="reward", choices=["reward", "success"])
+    p.add_argument("--algos", nargs="+", required=True, help="algorithms to plot, one curve each (mean ± std of runs)")
+    p.add_argument("--env", default="CooperativeCollection-v0", help="env id or config variant of the runs")
+    p.add_argument("-f", "--log-folder", default="logs", help="log folder of sb3-br train")
+    p.add_argument("-o", "--output", default="curves.png", help="PNG file to write")
+    p.add_argument("--metric", default="reward", choices=["reward", "success"],
+                   help="mean team episode reward or success rate per evaluation")
     p.set_defaults(func=_plot)
 
 
@@ -132,7 +135,7 @@ def _reproduce_parser(sub: Any) -> None:
     p.add_argument("--budget", type=float, default=1.0, help="scale factor on n_timesteps, e.g. 0.001")
     p.add_argument("--n-jobs", type=int, default=1, help="runs in parallel (local processes)")
     p.add_argument("--n-envs", type=int, default=None, help="override the number of worlds per run")
-    p.add_argument("--device", default="auto")
+    p.add_argument("--device", default="auto", help="torch device of the runs (cpu, cuda, auto)")
     p.add_argument("--records", default=None, metavar="DIR",
                    help="folder of the per-run records that make the grid resumable (default {folder}/records; "
                         "the committed grid: docs/results/table1)")
@@ -152,14 +155,15 @@ def _study_parser(sub: Any) -> None:
     p.add_argument("--report-only", action="store_true", help="train nothing: write the report from the records alone")
     p.add_argument("--seeds", nargs="+", type=int, default=None, help="seeds (default: the study's)")
     p.add_argument("--budget", type=float, default=None, help="scale factor on n_timesteps (default: the study's)")
-    p.add_argument("--device", default="auto")
+    p.add_argument("--device", default="auto", help="torch device of the runs (cpu, cuda, auto)")
     p.set_defaults(func=_study)
 
 
 def build_parser() -> argparse.ArgumentParser:
     """The parser of every subcommand."""
     parser = _Parser(prog=PROG, description="rl-zoo style training, tuning and reproduction of br-AC teams.")
-    sub = parser.add_subparsers(dest="command", parser_class=_Parser)
+    sub = parser.add_subparsers(dest="command", parser_class=_Parser, metavar="COMMAND",
+                                help="what to do; sb3-br COMMAND --help lists its flags")
     for add in (_train_parser, _enjoy_parser, _export_parser, _plot_parser, _reproduce_parser, _study_parser):
         add(sub)
     return parser
@@ -175,6 +179,7 @@ def _train(args: argparse.Namespace, argv: Sequence[str]) -> int:
     from sb3_br.zoo.exp_manager import ExperimentManager, TrainOptions
     from sb3_br.zoo.schema import parse_key_values
 
+    _positive("-n/--n-timesteps", args.n_timesteps)  # 0 or -5 would silently run the config's budget
     _positive("--n-envs", args.n_envs)
     _positive("--n-eval-envs", args.n_eval_envs)
     _positive("--eval-episodes", args.eval_episodes)
@@ -189,7 +194,7 @@ def _train(args: argparse.Namespace, argv: Sequence[str]) -> int:
 
         th.set_num_threads(args.num_threads)
     opts = TrainOptions(
-        log_folder=args.log_folder, seed=args.seed, n_timesteps=args.n_timesteps, n_envs=args.n_envs,
+        log_folder=args.log_folder, seed=args.seed, n_timesteps=args.n_timesteps or -1, n_envs=args.n_envs,
         eval_freq=args.eval_freq, eval_every_episodes=args.eval_every_episodes, eval_episodes=args.eval_episodes,
         n_eval_envs=args.n_eval_envs, save_freq=args.save_freq, tensorboard_log=args.tensorboard_log,
         verbose=args.verbose, device=args.device, progress=args.progress, log_interval=args.log_interval,

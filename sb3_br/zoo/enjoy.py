@@ -86,7 +86,10 @@ def enjoy(opts: EnjoyOptions) -> list[dict[str, Any]]:
     if opts.n_timesteps < 1:
         raise ZooError(f"-n/--n-timesteps must be at least 1, got {opts.n_timesteps}")
     env = envs.make(env_id, render_mode="rgb_array" if opts.gif else None, **kwargs)
-    model = algo_cls.load(path, device=opts.device)
+    try:
+        model = algo_cls.load(path, device=opts.device)
+    except ValueError as exc:  # not a team file, a damaged one, another algorithm's: one line, exit 2
+        raise ZooError(str(exc)) from None
     shown = {k: v for k, v in kwargs.items() if k != "goals"}  # the layout itself is long and not telling
     print(f"Loaded {path} ({env_id}, {shown}{', static goal layout of the run' if 'goals' in kwargs else ''})")
 

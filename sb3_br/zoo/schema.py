@@ -11,6 +11,7 @@ import ast
 import dataclasses
 import difflib
 import inspect
+import math
 import re
 from collections.abc import Callable, Iterable
 from typing import Any
@@ -73,18 +74,56 @@ def _choice(*options: str) -> Check:
     return check
 
 
+def _in(low: float, high: float = math.inf, *, open_low: bool = False, integer: bool = False) -> Check:
+    """A finite number (an integer with ``integer``) in ``[low, high]`` (``(low, high]`` with ``open_low``).
+
+    The hyperparameters with a meaningful range get one: ``gamma: 2`` or ``tau: 5`` would train
+    without a word and learn nothing (Eq. 9's discounted sum diverges, the target nets overshoot).
+    """
+    kind = "an integer" if integer else "a number"
+    if high == math.inf:
+        what = f"{kind} {'>' if open_low else '>='} {low:g}"
+    else:
+        what = f"{kind} in {'(' if open_low else '['}{low:g}, {high:g}]"
+
+    def check(v: Any) -> str | None:
+        typed = _is_int(v) if integer else _is_real(v)
+        finite = typed and (isinstance(v, int) or math.isfinite(v))  # math.isfinite overflows on huge ints
+        ok = finite and (v > low if open_low else v >= low) and v <= high
+        return None if ok else what
+
+    return check
+
+
+_PROBABILITY = _in(0.0, 1.0)  # gamma
+_POLYAK = _in(0.0, 1.0, open_low=True)  # tau: 0 would freeze the target networks
+_POSITIVE = _in(0.0, open_low=True)
+_NON_NEGATIVE = _in(0.0)
+
+
+def _prefixed(v: Any, prefix: str) -> float | None:
+    """The number after ``prefix`` in a string such as ``lin_0.001``, else None."""
+    match = isinstance(v, str) and re.fullmatch(rf"{prefix}({_NUMBER})", v)
+    return float(match.group(1)) if match else None
+
+
 def _schedule(v: Any) -> str | None:
-    ok = _is_real(v) or (isinstance(v, str) and re.fullmatch(rf"lin_{_NUMBER}", v) is not None)
-    return None if ok else "a number or a linear schedule 'lin_<initial value>'"
+    initial = v if _is_real(v) else _prefixed(v, "lin_")
+    ok = initial is not None and _POSITIVE(initial) is None
+    return None if ok else "a number > 0 or a linear schedule 'lin_<initial value > 0>'"
 
 
 def _ent_coef(v: Any) -> str | None:
-    ok = _is_real(v) or (isinstance(v, str) and re.fullmatch(rf"auto(_{_NUMBER})?", v) is not None)
-    return None if ok else "a number, 'auto' or 'auto_<initial value>'"
+    if _is_real(v):
+        ok = _NON_NEGATIVE(v) is None
+    else:
+        initial = _prefixed(v, "auto_")
+        ok = v == "auto" or (initial is not None and _POSITIVE(initial) is None)
+    return None if ok else "a number >= 0, 'auto' or 'auto_<initial value > 0>'"
 
 
 def _target_entropy(v: Any) -> str | None:
-    return None if _is_real(v) or v == "auto" else "a number or 'auto'"
+    return None if (_is_real(v) and math.isfinite(v)) or v == "auto" else "a finite number or 'auto'"
 
 
 def _train_freq(v: Any) -> str | None:
@@ -103,10 +142,10 @@ ZOO_KEYS: dict[str, Check] = {
     "policy": _str,
     "n_envs": _pos_int,
     "noise_type": _choice("normal", "ornstein-uhlenbeck"),
-    "noise_std": _real,
+    "noise_std": _NON_NEGATIVE,
     "env_kwargs": _mapping,
     "eval_env_kwargs": _mapping,
-    "eval_every_episodes": _int,
+    "eval_every_episodes": _in(0, integer=True),  # 0: no evaluation by episodes
     "eval_episodes": _pos_int,
     "env_id": _str,
 }
@@ -115,12 +154,12 @@ ZOO_KEYS: dict[str, Check] = {
 _ALGO_TYPES: dict[str, Check] = {
     "learning_rate": _schedule,
     "buffer_size": _pos_int,
-    "learning_starts": _int,
+    "learning_starts": _in(0, integer=True),
     "batch_size": _pos_int,
     "train_freq": _train_freq,
-    "gradient_steps": _int,
-    "gamma": _real,
-    "tau": _real,
+    "gradient_steps": _in(-1, integer=True),  # -1: as many as transitions collected (SB3)
+    "gamma": _PROBABILITY,
+    "tau": _POLYAK,
     "policy_kwargs": _kwargs_expr,
     "replay_buffer_kwargs": _kwargs_expr,
     "agent_kwargs": _mapping,
@@ -129,9 +168,12 @@ _ALGO_TYPES: dict[str, Check] = {
     "br_mode": _choice(*BR_MODES),
     "cost_estimate": _choice(*COST_ESTIMATES),
     "policy_delay": _pos_int,
-    "target_policy_noise": _real,
-    "target_noise_clip": _real,
+    "target_policy_noise": _NON_NEGATIVE,
+    "target_noise_clip": _NON_NEGATIVE,
     "stats_window_size": _pos_int,
+    "n_steps": _pos_int,  # n-step returns of SB3's off-policy learners
+    "target_update_interval": _pos_int,
+    "sde_sample_freq": _in(-1, integer=True),  # -1: only at the start of a rollout (SB3)
 }
 
 # Keyword arguments a config may give as a string such as "dict(net_arch=[64, 64])", evaluated once
@@ -232,8 +274,22 @@ def validate_hyperparams(hyperparams: dict[str, Any], algo_cls: type[TeamAlgorit
             raise ZooError(f"{where}: {key!r} must be {expected}, got {describe(value)}")
         if key in ("env_kwargs", "eval_env_kwargs"):
             validate_env_kwargs(value, f"{where}: {key}")
+        if key == "agent_kwargs":
+            _validate_agent_kwargs(value, checks, where)
     if hyperparams.get("noise_type") is not None and "noise_std" not in hyperparams:
         raise ZooError(f"{where}: 'noise_type' needs 'noise_std'")
+
+
+def _validate_agent_kwargs(agent_kwargs: dict[str, Any], checks: dict[str, Check], where: str) -> None:
+    """Per-agent overrides hold the same hyperparameters, in the same ranges: check the ones we know."""
+    for agent, overrides in agent_kwargs.items():
+        at = f"{where}: agent_kwargs[{agent!r}]"
+        if not isinstance(overrides, dict):
+            raise ZooError(f"{at} must be a mapping of hyperparameters, got {describe(overrides)}")
+        for key, value in overrides.items():
+            expected = checks[key](value) if key in checks and key not in ZOO_KEYS else None
+            if expected is not None:
+                raise ZooError(f"{at}: {key!r} must be {expected}, got {describe(value)}")
 
 
 # ---------------------------------------------------------------------------- key:value overrides
