@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 import torch as th
@@ -13,7 +15,7 @@ import envs
 import sb3_br
 from sb3_br import ISAC, ITD3, MADDPG, MASAC
 from sb3_br.algos import get_algo
-from sb3_br.common.centralized.learner import CentralizedBatch
+from sb3_br.common.ensemble import EnsembleContinuousCritic, member_sizes
 from sb3_br.common.vec_env import TeamStep
 
 BASELINES = [MADDPG, MASAC, ITD3, ISAC]
@@ -54,10 +56,11 @@ def shift_output(actor: th.nn.Module) -> None:
 
 
 # --------------------------------------------------------------------------- the centralized critic
+@pytest.mark.parametrize("fused", [True, False])
 @pytest.mark.parametrize("n_agents", [2, 3])
 @pytest.mark.parametrize("team_cls", CENTRALIZED)
-def test_critic_input_is_every_observation_and_the_joint_action(team_cls, n_agents):
-    team = collect(team_cls, n_agents=n_agents, steps=20)
+def test_critic_input_is_every_observation_and_the_joint_action(team_cls, n_agents, fused):
+    team = collect(team_cls, n_agents=n_agents, steps=20, policy_kwargs={"fused": fused})
     obs_dims = [team.observation_spaces[name].shape[0] for name in team.agent_names]
     assert len(set(obs_dims)) == 1 and obs_dims[0] == 4 + 2 * n_agents + 2 * (n_agents - 1)
     joint_in = sum(obs_dims) + 2 * n_agents
@@ -65,10 +68,10 @@ def test_critic_input_is_every_observation_and_the_joint_action(team_cls, n_agen
         first_actor_layer = learner.actor.mu[0] if team_cls is MADDPG else learner.actor.latent_pi[0]
         assert first_actor_layer.in_features == obs_dims[0]  # decentralized execution: own s_i only
         for critic in (learner.critic, learner.critic_target):
+            assert isinstance(critic, EnsembleContinuousCritic) == fused
             assert critic.observation_space.shape == (sum(obs_dims),)
             assert critic.action_space.shape == (2 * n_agents,)
-            assert all(q[0].in_features == joint_in for q in critic.q_networks)
-        assert len(learner.critic.q_networks) == (1 if team_cls is MADDPG else 2)
+            assert member_sizes(critic) == [(joint_in, 1)] * (1 if team_cls is MADDPG else 2)
 
     # The batch holds row (slot, world) of every agent's buffer, in agent order.
     slots, worlds = np.arange(10, 18), np.zeros(8, dtype=int)
@@ -112,9 +115,9 @@ def test_maddpg_target_uses_every_agents_target_policy():
     expected = batch.rewards[:, 1:2] + (1 - batch.dones) * learner.gamma * q
     th.testing.assert_close(y, expected)
     # Another agent's reward does not enter agent 1's target; its own does.
-    changed = CentralizedBatch(**{**batch.__dict__, "rewards": batch.rewards + th.tensor([5.0, 0.0, 0.0])})
+    changed = dataclasses.replace(batch, rewards=batch.rewards + th.tensor([5.0, 0.0, 0.0]))
     th.testing.assert_close(learner.compute_targets(changed), y)
-    changed = CentralizedBatch(**{**batch.__dict__, "rewards": batch.rewards + th.tensor([0.0, 5.0, 0.0])})
+    changed = dataclasses.replace(batch, rewards=batch.rewards + th.tensor([0.0, 5.0, 0.0]))
     th.testing.assert_close(learner.compute_targets(changed), y + 5.0)
     # Agent 0's current actor does not enter; its target actor does.
     shift_output(team.agents["agent_0"].actor)
@@ -165,7 +168,7 @@ def test_maddpg_and_masac_defaults():
     np.testing.assert_allclose(maddpg.action_noise._sigma, [0.1, 0.1])
     quiet = MADDPG("MlpPolicy", make_env("single"), action_noise=None, policy_kwargs={"n_critics": 2}, **TINY)
     assert quiet.agents["agent_0"].action_noise is None
-    assert len(quiet.agents["agent_0"].critic.q_networks) == 2
+    assert len(member_sizes(quiet.agents["agent_0"].critic)) == 2
     masac = MASAC("MlpPolicy", make_env("single"), seed=0, **TINY).agents["agent_0"]
     assert masac.log_ent_coef.exp().item() == pytest.approx(0.2) and masac.target_entropy == -2.0
 

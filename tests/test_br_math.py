@@ -14,6 +14,7 @@ from sb3_br.br_td3 import BRTD3Learner
 from sb3_br.common.agent_view import AgentSpaceEnv
 from sb3_br.common.br.learner import cost_estimate
 from sb3_br.common.br.policies import BestResponse, insert_own_action
+from sb3_br.common.ensemble import EnsembleBestResponse, EnsembleContinuousCritic, member_sizes
 from sb3_br.common.layout import AgentLayout
 
 OBS_DIM = 6
@@ -174,26 +175,43 @@ def test_actor_gradient_flows_through_best_response_input():
 
 
 # --------------------------------------------------------------------------- shapes
+@pytest.mark.parametrize("fused", [True, False])
 @pytest.mark.parametrize("n_agents", [2, 3, 4])
 @pytest.mark.parametrize("br_mode", ["dyadic", "nature"])
 @pytest.mark.parametrize("cls", [BRTD3Learner, BRSACLearner])
-def test_dyadic_and_nature_shapes(cls, br_mode, n_agents):
-    learner = make_learner(cls, n_agents=n_agents, agent_index=n_agents - 1, br_mode=br_mode)
+def test_dyadic_and_nature_shapes(cls, br_mode, n_agents, fused):
+    learner = make_learner(cls, n_agents=n_agents, agent_index=n_agents - 1, br_mode=br_mode, policy_kwargs={"fused": fused})
     policy = learner.policy
-    heads = policy.br.heads
+    assert isinstance(policy.br, EnsembleBestResponse) == fused
+    assert isinstance(policy.critic, EnsembleContinuousCritic) == fused
     if br_mode == "dyadic":  # Eq. 18: N-1 networks (s_i, a_i) -> a_j
-        assert len(heads) == n_agents - 1
-        assert all(h[-2].out_features == 2 for h in heads)
+        assert member_sizes(policy.br) == [(OBS_DIM + 2, 2)] * (n_agents - 1)
     else:  # Eq. 17: one network (s_i, a_i) -> a_-i
-        assert len(heads) == 1 and heads[0][-2].out_features == 2 * (n_agents - 1)
-    assert all(h[0].in_features == OBS_DIM + 2 for h in heads)
+        assert member_sizes(policy.br) == [(OBS_DIM + 2, 2 * (n_agents - 1))]
     out = policy.br(th.zeros(5, OBS_DIM), th.zeros(5, 2))
     assert out.shape == (5, 2 * (n_agents - 1))
     assert out.abs().max() <= 1.0  # deterministic tanh output
-    # Task critic over (s_i, joint a), native critic over (s_i, a_i).
-    assert policy.critic.qf0[0].in_features == OBS_DIM + 2 * n_agents
-    assert policy.native_critic.qf0[0].in_features == OBS_DIM + 2
-    assert len(policy.critic.q_networks) == 2 and len(policy.native_critic.q_networks) == 2
+    # Task critic over (s_i, joint a), native critic over (s_i, a_i), twins each.
+    assert member_sizes(policy.critic) == [(OBS_DIM + 2 * n_agents, 1)] * 2
+    assert member_sizes(policy.native_critic) == [(OBS_DIM + 2, 1)] * 2
+
+
+def test_best_response_heads_of_different_sizes():
+    """Dyadic heads follow each other agent's action size, fused or not, with the same function."""
+    obs_space = spaces.Box(-np.inf, np.inf, (OBS_DIM,), np.float32)
+    learners = []
+    for fused in (True, False):
+        env = AgentSpaceEnv(obs_space, spaces.Box(-1.0, 1.0, (2,), np.float32), 1, "agent_1")
+        learner = BRTD3Learner(
+            "MlpPolicy", env, layout=AgentLayout((3, 2, 1), 1), seed=0, policy_kwargs={"fused": fused}
+        )
+        learners.append(learner)
+        assert member_sizes(learner.policy.br) == [(OBS_DIM + 2, 3), (OBS_DIM + 2, 1)]
+        assert member_sizes(learner.policy.critic) == [(OBS_DIM + 6, 1)] * 2
+    obs, own = th.randn(7, OBS_DIM), th.rand(7, 2) * 2 - 1
+    fused_out, separate_out = (learner.policy.br(obs, own) for learner in learners)
+    assert fused_out.shape == (7, 4)
+    th.testing.assert_close(fused_out, separate_out, atol=1e-6, rtol=0)  # same seed: same initial numbers
 
 
 def test_joint_action_puts_own_action_in_agent_order():

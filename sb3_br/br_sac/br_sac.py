@@ -2,18 +2,17 @@
 
 from __future__ import annotations
 
-from collections import defaultdict
 from typing import Any, ClassVar
 
 import torch as th
 from stable_baselines3 import SAC
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import ReplayBufferSamples
-from stable_baselines3.common.utils import polyak_update
 from torch.nn import functional as F
 
 from sb3_br.br_sac.policies import BRSACPolicy
 from sb3_br.common.br.learner import BRLearnerMixin, BRTeam, cost_estimate
+from sb3_br.common.updates import LossLog, parameters, polyak_update_all, target_pairs
 
 
 class BRSACLearner(BRLearnerMixin, SAC):
@@ -21,7 +20,8 @@ class BRSACLearner(BRLearnerMixin, SAC):
     the best-response networks, and whose buffer ``D_i`` holds ``(s_i, a, r, done, timeout, s_i')``.
 
     The entropy coefficient is learned from α0 = 0.2 (``ent_coef="auto_0.2"``, step 7 in ``docs/algorithms.md``)
-    with target entropy ``-d``. Extra parameters: see
+    with target entropy ``-d``. Extra parameters (``layout``, ``br_mode``, ``cost_estimate``,
+    the ablation switches ``use_native_critic`` and ``use_best_response``): see
     :class:`~sb3_br.common.br.learner.BRLearnerMixin`; the others are SAC's.
     """
 
@@ -29,7 +29,7 @@ class BRSACLearner(BRLearnerMixin, SAC):
     policy: BRSACPolicy
     default_kwargs: ClassVar[dict[str, Any]] = {**BRLearnerMixin.default_kwargs, "ent_coef": "auto_0.2"}
 
-    def _entropy_step(self, log_prob: th.Tensor) -> th.Tensor:
+    def _entropy_step(self, log_prob: th.Tensor, losses: LossLog) -> th.Tensor:
         """SB3's entropy-coefficient update; returns α for this step (detached)."""
         if self.ent_coef_optimizer is None or self.log_ent_coef is None:
             return self.ent_coef_tensor
@@ -38,23 +38,33 @@ class BRSACLearner(BRLearnerMixin, SAC):
         self.ent_coef_optimizer.zero_grad()
         ent_coef_loss.backward()
         self.ent_coef_optimizer.step()
-        self._last_ent_coef_loss = ent_coef_loss.item()
+        losses.add("ent_coef_loss", ent_coef_loss)
         return ent_coef
 
     @th.no_grad()
-    def compute_targets(self, data: ReplayBufferSamples, ent_coef: th.Tensor) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
-        """Steps 2-5 of the br-AC update (``docs/algorithms.md``): targets ``(y_int, y_nat)`` of the task and native critics and the cost ``ĉ_i``, (batch, 1) each."""
+    def compute_targets(
+        self, data: ReplayBufferSamples, ent_coef: th.Tensor
+    ) -> tuple[th.Tensor, th.Tensor | None, th.Tensor]:
+        """Steps 2-5 of the br-AC update (``docs/algorithms.md``): targets ``(y_int, y_nat)`` of the
+        task and native critics and the cost ``ĉ_i``, (batch, 1) each; ``y_nat`` is ``None``
+        without a native critic."""
         policy = self.policy
         i = self.layout.agent_index
         cost = cost_estimate(data.rewards, i, self.cost_estimate)  # 2. Eq. 14 (GetCost)
         reward = data.rewards[:, i : i + 1]
         next_obs, not_done = data.next_observations, 1 - data.dones
-        # 3. Next own action sampled from the current policy; the others' from π_br†.
+        # 3. Next own action sampled from the current policy; the others' from π_br† (without a
+        # best response: the stored a_-i, docs/algorithms.md "Ablations").
         next_own, next_log_prob = self.actor.action_log_prob(next_obs)
-        next_others = self.br_target(next_obs, next_own)
+        if self.br_target is not None:
+            next_others = self.br_target(next_obs, next_own)
+        else:
+            next_others = policy.others_action(data.actions)
         # 4. Native target, Eq. 15: max of the twins (pessimistic for a cost), no entropy term.
-        next_cost = th.cat(self.native_critic_target(next_obs, next_own), dim=1).max(dim=1, keepdim=True)[0]
-        y_nat = cost + not_done * self.gamma * next_cost
+        y_nat = None
+        if self.native_critic_target is not None:
+            next_cost = th.cat(self.native_critic_target(next_obs, next_own), dim=1).max(dim=1, keepdim=True)[0]
+            y_nat = cost + not_done * self.gamma * next_cost
         # 5. Task target, Eq. 16, with the entropy term (br-SAC only).
         next_q = th.cat(self.critic_target(next_obs, policy.joint_action(next_own, next_others)), dim=1)
         soft_q = next_q.min(dim=1, keepdim=True)[0] - ent_coef * next_log_prob.reshape(-1, 1)
@@ -64,65 +74,74 @@ class BRSACLearner(BRLearnerMixin, SAC):
     def train(self, gradient_steps: int, batch_size: int = 64) -> None:
         """br-SAC update, steps 1-7 of ``docs/algorithms.md`` (Eqs. 14-18), ``gradient_steps`` times."""
         policy = self.policy
-        self.policy.set_training_mode(True)
-        optimizers = [self.actor.optimizer, self.critic.optimizer, self.native_critic.optimizer, self.br.optimizer]
+        policy.set_training_mode(True)
+        critics = [net for net in (self.critic, self.native_critic) if net is not None]
+        optimizers = [net.optimizer for net in (self.actor, *critics, self.br) if net is not None]
         if self.ent_coef_optimizer is not None:
             optimizers.append(self.ent_coef_optimizer)
         self._update_learning_rate(optimizers)
-        losses: defaultdict[str, list[float]] = defaultdict(list)
+        sources, targets = target_pairs(
+            (self.critic, self.critic_target),
+            (self.native_critic, self.native_critic_target),
+            (self.br, self.br_target),
+        )
+        actor_params, br_params = parameters([self.actor]), parameters([self.br])
+        losses = LossLog()
         for gradient_step in range(gradient_steps):
             # 1. A batch of (s_i, a, r, d, s_i') from D_i: a and r are joint.
             data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)  # type: ignore[union-attr]
             obs = data.observations
-            own_action = policy.own_action(data.actions)
             # 7. Entropy coefficient (learned, target entropy -d), from the current policy's log-prob.
             act_pi, log_prob = self.actor.action_log_prob(obs)
             log_prob = log_prob.reshape(-1, 1)
-            ent_coef = self._entropy_step(log_prob)
-            losses["ent_coef"].append(ent_coef.item())
-            if self.ent_coef_optimizer is not None:
-                losses["ent_coef_loss"].append(self._last_ent_coef_loss)
+            ent_coef = self._entropy_step(log_prob, losses)
+            losses.add("ent_coef", ent_coef)
 
             # 2.-5. Cost estimate (Eq. 14) and the two critics' targets (Eqs. 15, 16).
             y_int, y_nat, cost = self.compute_targets(data, ent_coef)
 
-            # 4./5. Regress both twins of each critic (0.5 · MSE as SB3's SAC); task critic on the stored joint action.
+            # 4./5. Regress both twins of each critic (0.5 · MSE as SB3's SAC); task critic on the
+            # stored joint action. No shared parameter: one backward of the sum, one step each.
             critic_loss = 0.5 * sum(F.mse_loss(q, y_int) for q in self.critic(obs, data.actions))
-            native_loss = 0.5 * sum(F.mse_loss(q, y_nat) for q in self.native_critic(obs, own_action))
-            for net, loss in ((self.critic, critic_loss), (self.native_critic, native_loss)):
+            loss = critic_loss
+            if self.native_critic is not None:
+                own_action = policy.own_action(data.actions)
+                native_loss = 0.5 * sum(F.mse_loss(q, y_nat) for q in self.native_critic(obs, own_action))
+                loss = loss + native_loss
+                losses.add("native_critic_loss", native_loss)  # type: ignore[arg-type]
+            for net in critics:
                 net.optimizer.zero_grad()
-                loss.backward()  # type: ignore[union-attr]
+            loss.backward()  # type: ignore[union-attr]
+            for net in critics:
                 net.optimizer.step()
-            losses["critic_loss"].append(critic_loss.item())  # type: ignore[union-attr]
-            losses["native_critic_loss"].append(native_loss.item())  # type: ignore[union-attr]
-            losses["cost_mean"].append(cost.mean().item())
+            losses.add("critic_loss", critic_loss)  # type: ignore[arg-type]
+            losses.add("cost_mean", cost.mean())
 
             # 6. Leader: reparameterized ã_i, the others' anticipated response through π_br;
-            # min of the task twins, max of the cost twins. Only the actor's optimizer steps.
-            q_int = th.cat(self.critic(obs, policy.joint_action(act_pi, self.br(obs, act_pi))), dim=1)
-            q_nat = th.cat(self.native_critic(obs, act_pi), dim=1)
-            actor_loss = (
-                ent_coef * log_prob - q_int.min(dim=1, keepdim=True)[0] + q_nat.max(dim=1, keepdim=True)[0]
-            ).mean()
+            # min of the task twins, max of the cost twins. Only the actor gets gradients.
+            others = self.br(obs, act_pi) if self.br is not None else policy.others_action(data.actions)
+            q_int = th.cat(self.critic(obs, policy.joint_action(act_pi, others)), dim=1)
+            actor_loss = ent_coef * log_prob - q_int.min(dim=1, keepdim=True)[0]
+            if self.native_critic is not None:
+                actor_loss = actor_loss + th.cat(self.native_critic(obs, act_pi), dim=1).max(dim=1, keepdim=True)[0]
+            actor_loss = actor_loss.mean()
             self.actor.optimizer.zero_grad()
-            actor_loss.backward()
+            actor_loss.backward(inputs=actor_params)
             self.actor.optimizer.step()
-            # Followers (cooperative): maximize Q_int,1 given the leader's (detached) action.
-            act = act_pi.detach()
-            br_loss = -self.critic.q1_forward(obs, policy.joint_action(act, self.br(obs, act))).mean()
-            self.br.optimizer.zero_grad()
-            br_loss.backward()
-            self.br.optimizer.step()
-            losses["actor_loss"].append(actor_loss.item())
-            losses["br_loss"].append(br_loss.item())
+            losses.add("actor_loss", actor_loss)
+            # Followers (cooperative): maximize Q_int,1 given the leader's (detached) action. A
+            # second pass, unlike br-TD3's one: the actor loss reads min_k Q_int,k, the br loss
+            # Q_int,1, so their gradients w.r.t. π_br differ.
+            if self.br is not None:
+                act = act_pi.detach()
+                br_loss = -self.critic.q1_forward(obs, policy.joint_action(act, self.br(obs, act))).mean()
+                self.br.optimizer.zero_grad()
+                br_loss.backward(inputs=br_params)
+                self.br.optimizer.step()
+                losses.add("br_loss", br_loss)
 
             if gradient_step % self.target_update_interval == 0:
-                for net, target in (
-                    (self.critic, self.critic_target),
-                    (self.native_critic, self.native_critic_target),
-                    (self.br, self.br_target),
-                ):
-                    polyak_update(net.parameters(), target.parameters(), self.tau)
+                polyak_update_all(sources, targets, self.tau)
 
         self._n_updates += gradient_steps
         self._record_losses(losses)
@@ -136,6 +155,8 @@ class BRSAC(BRTeam):
 
     :param br_mode: ``"dyadic"`` or ``"nature"``
     :param cost_estimate: ``"max"`` (default) or ``"paper_min"``
+    :param use_native_critic: ablation switch, default on (``docs/algorithms.md``, "Ablations")
+    :param use_best_response: ablation switch, default on (``docs/algorithms.md``, "Ablations")
     Other arguments: see :class:`~sb3_br.common.team.TeamAlgorithm` and SB3's ``SAC``.
     """
 

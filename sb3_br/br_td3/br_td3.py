@@ -2,25 +2,25 @@
 
 from __future__ import annotations
 
-from collections import defaultdict
 from typing import ClassVar
 
 import torch as th
 from stable_baselines3 import TD3
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import ReplayBufferSamples
-from stable_baselines3.common.utils import polyak_update
 from torch.nn import functional as F
 
 from sb3_br.br_td3.policies import BRTD3Policy
 from sb3_br.common.br.learner import BRLearnerMixin, BRTeam, cost_estimate
+from sb3_br.common.updates import LossLog, parameters, polyak_update_all, target_pairs
 
 
 class BRTD3Learner(BRLearnerMixin, TD3):
     """One agent's br-TD3 learner: an SB3 ``TD3`` whose policy adds the native cost critic and
     the best-response networks, and whose buffer ``D_i`` holds ``(s_i, a, r, done, timeout, s_i')``.
 
-    Extra parameters (``layout``, ``br_mode``, ``cost_estimate``): see
+    Extra parameters (``layout``, ``br_mode``, ``cost_estimate``, the ablation switches
+    ``use_native_critic`` and ``use_best_response``): see
     :class:`~sb3_br.common.br.learner.BRLearnerMixin`; the others are TD3's.
     """
 
@@ -28,21 +28,29 @@ class BRTD3Learner(BRLearnerMixin, TD3):
     policy: BRTD3Policy
 
     @th.no_grad()
-    def compute_targets(self, data: ReplayBufferSamples) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
-        """Steps 2-5 of the br-AC update (``docs/algorithms.md``): targets ``(y_int, y_nat)`` of the task and native critics and the cost ``ĉ_i``, (batch, 1) each."""
+    def compute_targets(self, data: ReplayBufferSamples) -> tuple[th.Tensor, th.Tensor | None, th.Tensor]:
+        """Steps 2-5 of the br-AC update (``docs/algorithms.md``): targets ``(y_int, y_nat)`` of the
+        task and native critics and the cost ``ĉ_i``, (batch, 1) each; ``y_nat`` is ``None``
+        without a native critic."""
         policy = self.policy
         i = self.layout.agent_index
         cost = cost_estimate(data.rewards, i, self.cost_estimate)  # 2. Eq. 14 (GetCost)
         reward = data.rewards[:, i : i + 1]
         next_obs, not_done = data.next_observations, 1 - data.dones
-        # 3. Next actions from the targets: own with clipped target-policy noise, others from π_br†.
+        # 3. Next actions from the targets: own with clipped target-policy noise, others from π_br†
+        # (without a best response: the stored a_-i, docs/algorithms.md "Ablations").
         noise = th.randn_like(policy.own_action(data.actions)) * self.target_policy_noise
         noise = noise.clamp(-self.target_noise_clip, self.target_noise_clip)
         next_own = (self.actor_target(next_obs) + noise).clamp(-1, 1)
-        next_others = self.br_target(next_obs, next_own)
+        if self.br_target is not None:
+            next_others = self.br_target(next_obs, next_own)
+        else:
+            next_others = policy.others_action(data.actions)
         # 4. Native target, Eq. 15: a cost is minimized, so the pessimistic twin is the max.
-        next_cost = th.cat(self.native_critic_target(next_obs, next_own), dim=1).max(dim=1, keepdim=True)[0]
-        y_nat = cost + not_done * self.gamma * next_cost
+        y_nat = None
+        if self.native_critic_target is not None:
+            next_cost = th.cat(self.native_critic_target(next_obs, next_own), dim=1).max(dim=1, keepdim=True)[0]
+            y_nat = cost + not_done * self.gamma * next_cost
         # 5. Task target, Eq. 16: min of the twins on the anticipated joint action.
         next_q = th.cat(self.critic_target(next_obs, policy.joint_action(next_own, next_others)), dim=1)
         y_int = reward + not_done * self.gamma * next_q.min(dim=1, keepdim=True)[0]
@@ -51,57 +59,68 @@ class BRTD3Learner(BRLearnerMixin, TD3):
     def train(self, gradient_steps: int, batch_size: int = 100) -> None:
         """br-TD3 update, steps 1-6 of ``docs/algorithms.md`` (Eqs. 14-18), ``gradient_steps`` times."""
         policy = self.policy
-        self.policy.set_training_mode(True)
-        self._update_learning_rate(
-            [self.actor.optimizer, self.critic.optimizer, self.native_critic.optimizer, self.br.optimizer]
+        policy.set_training_mode(True)
+        critics = [net for net in (self.critic, self.native_critic) if net is not None]
+        leaders = [net for net in (self.actor, self.br) if net is not None]  # the actor and its followers
+        self._update_learning_rate([net.optimizer for net in (*leaders, *critics)])
+        sources, targets = target_pairs(
+            (self.critic, self.critic_target),
+            (self.native_critic, self.native_critic_target),
+            (self.actor, self.actor_target),
+            (self.br, self.br_target),
         )
-        losses: defaultdict[str, list[float]] = defaultdict(list)
+        leader_params = parameters(leaders)
+        losses = LossLog()
         for _ in range(gradient_steps):
             self._n_updates += 1
             # 1. A batch of (s_i, a, r, d, s_i') from D_i: a and r are joint.
             data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)  # type: ignore[union-attr]
             obs = data.observations
-            own_action = policy.own_action(data.actions)
             # 2.-5. Cost estimate (Eq. 14) and the two critics' targets (Eqs. 15, 16).
             y_int, y_nat, cost = self.compute_targets(data)
 
             # 4./5. Regress both twins of each critic; the task critic on the stored joint action.
+            # The critics share no parameter, so one backward of the losses' sum gives each its own
+            # gradient, and each optimizer steps once.
             critic_loss = sum(F.mse_loss(q, y_int) for q in self.critic(obs, data.actions))
-            native_loss = sum(F.mse_loss(q, y_nat) for q in self.native_critic(obs, own_action))
-            for net, loss in ((self.critic, critic_loss), (self.native_critic, native_loss)):
+            loss = critic_loss
+            if self.native_critic is not None:
+                own_action = policy.own_action(data.actions)
+                native_loss = sum(F.mse_loss(q, y_nat) for q in self.native_critic(obs, own_action))
+                loss = loss + native_loss
+                losses.add("native_critic_loss", native_loss)  # type: ignore[arg-type]
+            for net in critics:
                 net.optimizer.zero_grad()
-                loss.backward()  # type: ignore[union-attr]
+            loss.backward()  # type: ignore[union-attr]
+            for net in critics:
                 net.optimizer.step()
-            losses["critic_loss"].append(critic_loss.item())
-            losses["native_critic_loss"].append(native_loss.item())
-            losses["cost_mean"].append(cost.mean().item())
+            losses.add("critic_loss", critic_loss)  # type: ignore[arg-type]
+            losses.add("cost_mean", cost.mean())
 
             # 6. Delayed policy updates.
             if self._n_updates % self.policy_delay == 0:
-                # Leader: the gradient reaches ã_i also through π_br's input (it anticipates the
-                # response); only the actor's optimizer steps.
+                # Leader and followers in one forward and one backward. The actor loss evaluates
+                # Q_int,1(s_i, (ã_i, π_br(s_i, ã_i))), the very values of the br loss; the native
+                # critic does not depend on π_br and ã_i is a constant to it, so the actor loss's
+                # gradient w.r.t. π_br's parameters is the br loss's. The gradient reaches ã_i also
+                # through π_br's input (the leader anticipates the response). Only the actor and
+                # π_br get gradients (inputs=), each optimizer steps its own network.
                 act = self.actor(obs)
-                q_int = self.critic.q1_forward(obs, policy.joint_action(act, self.br(obs, act)))
-                q_nat = self.native_critic.q1_forward(obs, act)
-                actor_loss = -(q_int - q_nat).mean()
-                self.actor.optimizer.zero_grad()
-                actor_loss.backward()
-                self.actor.optimizer.step()
-                # Followers (cooperative): maximize Q_int given the leader's (detached) action.
-                act = act.detach()
-                br_loss = -self.critic.q1_forward(obs, policy.joint_action(act, self.br(obs, act))).mean()
-                self.br.optimizer.zero_grad()
-                br_loss.backward()
-                self.br.optimizer.step()
-                losses["actor_loss"].append(actor_loss.item())
-                losses["br_loss"].append(br_loss.item())
-                for net, target in (
-                    (self.critic, self.critic_target),
-                    (self.native_critic, self.native_critic_target),
-                    (self.actor, self.actor_target),
-                    (self.br, self.br_target),
-                ):
-                    polyak_update(net.parameters(), target.parameters(), self.tau)
+                others = self.br(obs, act) if self.br is not None else policy.others_action(data.actions)
+                q_int = self.critic.q1_forward(obs, policy.joint_action(act, others))
+                if self.native_critic is not None:
+                    actor_loss = -(q_int - self.native_critic.q1_forward(obs, act)).mean()
+                else:
+                    actor_loss = -q_int.mean()  # ablation: Q_int alone
+                for net in leaders:
+                    net.optimizer.zero_grad()
+                actor_loss.backward(inputs=leader_params)
+                for net in leaders:
+                    net.optimizer.step()
+                losses.add("actor_loss", actor_loss)
+                if self.br is not None:  # followers (cooperative): maximize Q_int given the leader's action
+                    losses.add("br_loss", -q_int.detach().mean())
+                polyak_update_all(sources, targets, self.tau)
 
         self._record_losses(losses)
 
@@ -114,6 +133,8 @@ class BRTD3(BRTeam):
 
     :param br_mode: ``"dyadic"`` or ``"nature"``
     :param cost_estimate: ``"max"`` (default) or ``"paper_min"``
+    :param use_native_critic: ablation switch, default on (``docs/algorithms.md``, "Ablations")
+    :param use_best_response: ablation switch, default on (``docs/algorithms.md``, "Ablations")
     Other arguments: see :class:`~sb3_br.common.team.TeamAlgorithm` and SB3's ``TD3``.
     """
 

@@ -34,6 +34,7 @@ __all__ = [
     "EnsembleMLP",
     "load_from_separate",
     "load_into_separate",
+    "member_sizes",
 ]
 
 
@@ -169,6 +170,18 @@ class EnsembleMLP(nn.Sequential):
         super().__init__(*modules)
         self.n, self.in_dim, self.out_dims = n, in_dim, out_dims
         self.reset_parameters()
+
+    def forward(self, x: th.Tensor) -> th.Tensor:
+        """All members at once: ``(batch, in_dim)`` (or ``(n, batch, in_dim)``) to
+        ``(n, batch, max(out_dims))``.
+
+        ``nn.Sequential``'s loop, calling each layer's ``forward`` directly rather than through
+        the module call machinery (hooks on the layers inside are not run): the same operations,
+        about 13 us less per call, which is most of the cost of a forward at small batches.
+        """
+        for module in self:
+            x = module.forward(x)
+        return x
 
     @property
     def linears(self) -> list[EnsembleLinear]:
@@ -370,3 +383,24 @@ def load_into_separate(separate: nn.Module, ensemble: EnsembleContinuousCritic |
     mlp.store_members(networks)
     if isinstance(ensemble, EnsembleContinuousCritic):
         separate.features_extractor.load_state_dict(ensemble.features_extractor.state_dict())  # type: ignore[union-attr]
+
+
+def member_sizes(model: nn.Module) -> list[tuple[int, int]]:
+    """``(input size, output size)`` of each member network of a twin critic or a best response,
+    fused or separate (``EnsembleContinuousCritic`` / ``ContinuousCritic``, ``EnsembleBestResponse``
+    / ``BestResponse``), in member order: what a test reads to check a model's shape on either path.
+
+    :param model: the critic or best response
+    """
+    if isinstance(model, EnsembleContinuousCritic):
+        return [(model.qf.in_dim, d) for d in model.qf.out_dims]
+    if isinstance(model, EnsembleBestResponse):
+        return [(model.heads.in_dim, d) for d in model.heads.out_dims]
+    networks = model.q_networks if isinstance(model, ContinuousCritic) else getattr(model, "heads", None)
+    if not isinstance(networks, (list, nn.ModuleList)):
+        raise ValueError(f"{type(model).__name__} is neither a twin critic nor a best response.")
+    sizes = []
+    for net in networks:
+        linears = [m for m in net.modules() if isinstance(m, nn.Linear)]
+        sizes.append((linears[0].in_features, linears[-1].out_features))
+    return sizes

@@ -14,7 +14,7 @@ from torch.nn import functional as F
 
 from sb3_br.common.centralized.learner import CentralizedBatch, CentralizedLearnerMixin, CentralizedTeam
 from sb3_br.common.noise import GaussianNoise
-from sb3_br.common.utils import DEFAULT_NET_ARCH
+from sb3_br.common.updates import parameters, polyak_update_all
 from sb3_br.maddpg.policies import MADDPGPolicy
 
 DEFAULT_NOISE_STD = 0.1  # exploration N(0, 0.1²) on each normalized action dimension (Gaussian exploration, §5)
@@ -40,12 +40,16 @@ class MADDPGLearner(CentralizedLearnerMixin, TD3):
         "target_policy_noise": 0.0,
         # Gaussian exploration on each normalized action dimension (§5); action_noise=None for none.
         "action_noise": GaussianNoise(DEFAULT_NOISE_STD),
-        "policy_kwargs": {"net_arch": DEFAULT_NET_ARCH, "n_critics": 1},
+        "policy_kwargs": {**CentralizedLearnerMixin.default_kwargs["policy_kwargs"], "n_critics": 1},
     }
 
     def next_policy(self) -> nn.Module:
         """Agent i's target actor ``μ_i†``: every critic's target takes agent i's next action from it."""
         return self.actor_target
+
+    def polyak_networks(self) -> list[tuple[nn.Module, nn.Module]]:
+        """The critic and the actor, with their targets."""
+        return [(self.critic, self.critic_target), (self.actor, self.actor_target)]
 
     @th.no_grad()
     def compute_targets(self, batch: CentralizedBatch) -> th.Tensor:
@@ -64,7 +68,7 @@ class MADDPGLearner(CentralizedLearnerMixin, TD3):
         reward = batch.rewards[:, self.layout.agent_index : self.layout.agent_index + 1]
         return reward + (1 - batch.dones) * self.gamma * next_q.min(dim=1, keepdim=True)[0]
 
-    def train_centralized(self, batch: CentralizedBatch, target: th.Tensor) -> dict[str, float]:
+    def train_centralized(self, batch: CentralizedBatch, target: th.Tensor) -> dict[str, th.Tensor]:
         """One MADDPG step: critic on the stored joint action, then (every ``policy_delay``) the actor
         through ``Q_i(s, (a_-i from the buffer, μ_i(s_i)))`` and Polyak updates of both targets."""
         self._n_updates += 1
@@ -74,7 +78,7 @@ class MADDPGLearner(CentralizedLearnerMixin, TD3):
         self.critic.optimizer.zero_grad()
         critic_loss.backward()
         self.critic.optimizer.step()
-        losses = {"critic_loss": critic_loss.item()}
+        losses = {"critic_loss": critic_loss}
 
         if self._n_updates % self.policy_delay == 0:
             # Decentralized actor: own observation in, own slice of the joint action out; the
@@ -83,11 +87,10 @@ class MADDPGLearner(CentralizedLearnerMixin, TD3):
             joint = self.policy.with_own_action(batch.joint_actions, own_action)
             actor_loss = -self.critic.q1_forward(joint_obs, joint).mean()
             self.actor.optimizer.zero_grad()
-            actor_loss.backward()
+            actor_loss.backward(inputs=parameters([self.actor]))  # no gradient for the critic: it does not step
             self.actor.optimizer.step()
-            losses["actor_loss"] = actor_loss.item()
-            polyak_update(self.critic.parameters(), self.critic_target.parameters(), self.tau)
-            polyak_update(self.actor.parameters(), self.actor_target.parameters(), self.tau)
+            losses["actor_loss"] = actor_loss
+            polyak_update_all(*self._polyak_pairs, self.tau)
             polyak_update(self.critic_batch_norm_stats, self.critic_batch_norm_stats_target, 1.0)
             polyak_update(self.actor_batch_norm_stats, self.actor_batch_norm_stats_target, 1.0)
         return losses

@@ -13,6 +13,7 @@ from torch import nn
 from torch.nn import functional as F
 
 from sb3_br.common.centralized.learner import CentralizedBatch, CentralizedLearnerMixin, CentralizedTeam
+from sb3_br.common.updates import parameters, polyak_update_all
 from sb3_br.masac.policies import MASACPolicy
 
 
@@ -45,6 +46,10 @@ class MASACLearner(CentralizedLearnerMixin, SAC):
         optimizers = super().optimizers()
         return optimizers if self.ent_coef_optimizer is None else [*optimizers, self.ent_coef_optimizer]
 
+    def polyak_networks(self) -> list[tuple[nn.Module, nn.Module]]:
+        """The critic and its target (SAC's actor has none)."""
+        return [(self.critic, self.critic_target)]
+
     def current_ent_coef(self) -> th.Tensor:
         """α of this step, detached (SB3 takes it before the coefficient's own update)."""
         if self.ent_coef_optimizer is None or self.log_ent_coef is None:
@@ -67,7 +72,7 @@ class MASACLearner(CentralizedLearnerMixin, SAC):
         reward = batch.rewards[:, self.layout.agent_index : self.layout.agent_index + 1]
         return reward + (1 - batch.dones) * self.gamma * soft_q
 
-    def train_centralized(self, batch: CentralizedBatch, target: th.Tensor) -> dict[str, float]:
+    def train_centralized(self, batch: CentralizedBatch, target: th.Tensor) -> dict[str, th.Tensor]:
         """One MASAC step: entropy coefficient, twin critics on the stored joint action, then the actor
         through ``min_k Q_i,k(s, (a_-i from the buffer, ã_i))`` with ``ã_i`` reparameterized."""
         self._n_updates += 1
@@ -75,13 +80,13 @@ class MASACLearner(CentralizedLearnerMixin, SAC):
         act_pi, log_prob = self.actor.action_log_prob(own_obs)
         log_prob = log_prob.reshape(-1, 1)
         ent_coef = self.current_ent_coef()
-        losses = {"ent_coef": ent_coef.item()}
+        losses = {"ent_coef": ent_coef}
         if self.ent_coef_optimizer is not None and self.log_ent_coef is not None:
             ent_coef_loss = -(self.log_ent_coef * (log_prob + self.target_entropy).detach()).mean()
             self.ent_coef_optimizer.zero_grad()
             ent_coef_loss.backward()
             self.ent_coef_optimizer.step()
-            losses["ent_coef_loss"] = ent_coef_loss.item()
+            losses["ent_coef_loss"] = ent_coef_loss
 
         # 0.5 · MSE of both twins, as SB3's SAC.
         critic_loss = 0.5 * sum(F.mse_loss(q, target) for q in self.critic(joint_obs, batch.joint_actions))
@@ -89,18 +94,18 @@ class MASACLearner(CentralizedLearnerMixin, SAC):
         self.critic.optimizer.zero_grad()
         critic_loss.backward()
         self.critic.optimizer.step()
-        losses["critic_loss"] = critic_loss.item()
+        losses["critic_loss"] = critic_loss
 
         q_pi = th.cat(self.critic(joint_obs, self.policy.with_own_action(batch.joint_actions, act_pi)), dim=1)
         actor_loss = (ent_coef * log_prob - q_pi.min(dim=1, keepdim=True)[0]).mean()
         self.actor.optimizer.zero_grad()
-        actor_loss.backward()
+        actor_loss.backward(inputs=parameters([self.actor]))  # no gradient for the critic: it does not step
         self.actor.optimizer.step()
-        losses["actor_loss"] = actor_loss.item()
+        losses["actor_loss"] = actor_loss
 
         # SB3 counts the interval within one train() call; here it counts this learner's updates.
         if (self._n_updates - 1) % self.target_update_interval == 0:
-            polyak_update(self.critic.parameters(), self.critic_target.parameters(), self.tau)
+            polyak_update_all(*self._polyak_pairs, self.tau)
             polyak_update(self.batch_norm_stats, self.batch_norm_stats_target, 1.0)
         return losses
 

@@ -72,4 +72,5 @@ class JointReplayBuffer(ReplayBuffer):
             (self.dones[batch_inds, env_indices] * (1 - self.timeouts[batch_inds, env_indices])).reshape(-1, 1),
             self.rewards[batch_inds, env_indices, :],
         )
-        return ReplayBufferSamples(*tuple(map(self.to_torch, data)))
+        # Every array above is a fresh copy (fancy indexing): the tensors may share its memory.
+        return ReplayBufferSamples(*(self.to_torch(array, copy=False) for array in data))

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping
 from typing import Any, ClassVar
 
 import numpy as np
@@ -12,6 +11,7 @@ from sb3_br.common.agent_view import add_transition
 from sb3_br.common.br.buffers import JointReplayBuffer
 from sb3_br.common.layout import AgentLayout
 from sb3_br.common.team import TeamAlgorithm
+from sb3_br.common.updates import LossLog
 from sb3_br.common.utils import DEFAULT_NET_ARCH, with_defaults
 
 COST_ESTIMATES = ("max", "paper_min")
@@ -39,13 +39,20 @@ class BRLearnerMixin:
         team makes it, handed on to the buffer and the policy
     :param br_mode: ``"dyadic"`` (N-1 networks, Eq. 18) or ``"nature"`` (one network, Eq. 17)
     :param cost_estimate: ``"max"`` (``max(mean r - r_i, 0)``, default) or ``"paper_min"`` (Eq. 14 as printed)
+    :param use_native_critic: ablation switch (default on). Off: no native cost critic is built or
+        trained, and the actor maximizes ``Q_int`` alone (``docs/algorithms.md``, "Ablations")
+    :param use_best_response: ablation switch (default on). Off: no best response is built; the
+        task critic still reads the joint action, whose ``a_-i`` is the batch's stored one in the
+        actor loss and in the critic target (``docs/algorithms.md``, "Ablations")
 
-    Defaults that differ from SB3's are :attr:`default_kwargs`: (64, 64) hidden layers (Table A3).
+    Defaults that differ from SB3's are :attr:`default_kwargs`: (64, 64) hidden layers (Table A3)
+    and the fused networks (``policy_kwargs={"fused": True}``; ``False`` gives SB3's separate
+    networks, with the same numbers as before the fused ones existed).
     """
 
     layout: AgentLayout
     # The algorithm's defaults where they differ from SB3's: the one place they are set (with_defaults).
-    default_kwargs: ClassVar[dict[str, Any]] = {"policy_kwargs": {"net_arch": DEFAULT_NET_ARCH}}
+    default_kwargs: ClassVar[dict[str, Any]] = {"policy_kwargs": {"net_arch": DEFAULT_NET_ARCH, "fused": True}}
 
     def __init__(
         self,
@@ -55,6 +62,8 @@ class BRLearnerMixin:
         layout: AgentLayout | None = None,
         br_mode: str = "dyadic",
         cost_estimate: str = "max",
+        use_native_critic: bool = True,
+        use_best_response: bool = True,
         _init_setup_model: bool = True,
         **kwargs: Any,
     ) -> None:
@@ -68,6 +77,8 @@ class BRLearnerMixin:
         self.layout = layout  # type: ignore[assignment]
         self.br_mode = br_mode
         self.cost_estimate = cost_estimate
+        self.use_native_critic = bool(use_native_critic)
+        self.use_best_response = bool(use_best_response)
         if _init_setup_model:
             self._setup_model()
 
@@ -85,7 +96,13 @@ class BRLearnerMixin:
             )
         self.replay_buffer_class = JointReplayBuffer
         self.replay_buffer_kwargs = {**self.replay_buffer_kwargs, "layout": layout}
-        self.policy_kwargs = {**self.policy_kwargs, "layout": layout, "br_mode": self.br_mode}
+        self.policy_kwargs = {
+            **self.policy_kwargs,
+            "layout": layout,
+            "br_mode": self.br_mode,
+            "use_native_critic": self.use_native_critic,
+            "use_best_response": self.use_best_response,
+        }
         super()._setup_model()  # type: ignore[misc]
 
     def _create_aliases(self) -> None:
@@ -107,19 +124,19 @@ class BRLearnerMixin:
         """Store ``(s_i, a, r, done, timeout, s_i')``: own observations, joint action and reward."""
         add_transition(self.replay_buffer, obs, next_obs, joint_action, joint_reward, terminated, truncated)  # type: ignore[attr-defined]
 
-    def _record_losses(self, losses: Mapping[str, list[float]]) -> None:
-        """Log the mean of every non-empty loss list as ``train/{key}`` (the team prefixes the agent)."""
+    def _record_losses(self, losses: LossLog) -> None:
+        """Log the mean of every loss of the round as ``train/{key}`` (the team prefixes the agent)."""
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")  # type: ignore[attr-defined]
-        for key, values in losses.items():
-            if values:
-                self.logger.record(f"train/{key}", float(np.mean(values)))  # type: ignore[attr-defined]
+        for key, value in losses.means().items():
+            self.logger.record(f"train/{key}", value)  # type: ignore[attr-defined]
 
     def _excluded_save_params(self) -> list[str]:
         return [*super()._excluded_save_params(), "native_critic", "native_critic_target", "br", "br_target"]  # type: ignore[misc]
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
         state_dicts, tensors = super()._get_torch_save_params()  # type: ignore[misc]
-        return [*state_dicts, "native_critic.optimizer", "br.optimizer"], tensors
+        extra = [f"{net}.optimizer" for net in ("native_critic", "br") if getattr(self.policy, net) is not None]  # type: ignore[attr-defined]
+        return [*state_dicts, *extra], tensors
 
 
 class BRTeam(TeamAlgorithm):

@@ -11,6 +11,7 @@ decentralized: each actor sees only its own observation.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
@@ -21,6 +22,7 @@ from torch import nn
 
 from sb3_br.common.layout import AgentLayout
 from sb3_br.common.team import TeamAlgorithm
+from sb3_br.common.updates import LossLog, target_pairs
 from sb3_br.common.utils import DEFAULT_NET_ARCH, with_defaults
 
 # Mixed into the team seed so the team's index stream never equals agent 0's stream (seed + 0).
@@ -49,12 +51,13 @@ class CentralizedBatch:
     dones: th.Tensor
     next_policies: list[nn.Module]
 
-    @property
+    # Computed once per batch, not once per agent that reads it.
+    @functools.cached_property
     def joint_observations(self) -> th.Tensor:
         """``(s_0 … s_{N-1})`` concatenated in agent order: the critic's observation input."""
         return th.cat(self.observations, dim=1)
 
-    @property
+    @functools.cached_property
     def joint_next_observations(self) -> th.Tensor:
         """``(s_0' … s_{N-1}')`` concatenated in agent order."""
         return th.cat(self.next_observations, dim=1)
@@ -70,13 +73,19 @@ class CentralizedLearnerMixin:
 
     :param layout: the agent's place in the team, with every agent's flat observation size
         (``obs_dims``); the team makes it, handed on to the policy
+
+    Defaults that differ from SB3's are :attr:`default_kwargs`: (64, 64) hidden layers and the
+    fused critic (``policy_kwargs={"fused": True}``; ``False`` gives SB3's ``ContinuousCritic``,
+    with the same numbers as before the fused one existed).
     """
 
     policy: Any
     replay_buffer: ReplayBuffer | None
     layout: AgentLayout
     # The algorithm's defaults where they differ from SB3's: the one place they are set (with_defaults).
-    default_kwargs: ClassVar[dict[str, Any]] = {"policy_kwargs": {"net_arch": DEFAULT_NET_ARCH}}
+    default_kwargs: ClassVar[dict[str, Any]] = {"policy_kwargs": {"net_arch": DEFAULT_NET_ARCH, "fused": True}}
+    # Every (network, target) parameter pair Polyak-updated in a step, listed once per round.
+    _polyak_pairs: tuple[list[th.Tensor], list[th.Tensor]]
 
     def __init__(
         self,
@@ -119,26 +128,32 @@ class CentralizedLearnerMixin:
         """Every optimizer of this learner (for the learning-rate schedule)."""
         return [self.policy.actor.optimizer, self.policy.critic.optimizer]
 
+    def polyak_networks(self) -> list[tuple[th.nn.Module, th.nn.Module]]:
+        """The ``(network, target)`` pairs a step Polyak-updates."""
+        raise NotImplementedError
+
     def compute_targets(self, batch: CentralizedBatch) -> th.Tensor:
         """Critic target ``y_i``, (batch, 1), from every agent's next action on its own next observation."""
         raise NotImplementedError
 
-    def train_centralized(self, batch: CentralizedBatch, target: th.Tensor) -> dict[str, float]:
-        """One gradient step of agent i on ``batch`` towards ``target``; returns this step's losses."""
+    def train_centralized(self, batch: CentralizedBatch, target: th.Tensor) -> dict[str, th.Tensor]:
+        """One gradient step of agent i on ``batch`` towards ``target``; returns this step's losses
+        (tensors, read once per round by :meth:`record_losses`)."""
         raise NotImplementedError
 
     def start_centralized_training(self) -> None:
-        """Before a round of steps: training mode and the learning-rate schedule (SB3's ``train`` preamble)."""
+        """Before a round of steps: training mode, the learning-rate schedule (SB3's ``train``
+        preamble) and the list of the parameters the Polyak updates read and write."""
         self.policy.set_training_mode(True)
         self._update_learning_rate(self.optimizers())  # type: ignore[attr-defined]
+        self._polyak_pairs = target_pairs(*self.polyak_networks())
 
-    def record_losses(self, losses: dict[str, list[float]]) -> None:
+    def record_losses(self, losses: LossLog) -> None:
         """Log the mean of each loss of a round of steps under ``train/`` (the team prefixes the agent)."""
         logger = self.logger  # type: ignore[attr-defined]
         logger.record("train/n_updates", self._n_updates, exclude="tensorboard")  # type: ignore[attr-defined]
-        for key, values in losses.items():
-            if values:
-                logger.record(f"train/{key}", float(np.mean(values)))
+        for key, value in losses.means().items():
+            logger.record(f"train/{key}", value)
 
 
 class CentralizedTeam(TeamAlgorithm):
@@ -210,7 +225,7 @@ class CentralizedTeam(TeamAlgorithm):
         if not due:
             return
         learners = {name: self.agents[name] for name in due}
-        losses: dict[str, dict[str, list[float]]] = {name: {} for name in due}
+        losses = {name: LossLog() for name in due}
         for learner in learners.values():
             learner._update_current_progress_remaining(self.num_timesteps, max(self._total_timesteps, 1))
             learner.start_centralized_training()  # type: ignore[attr-defined]
@@ -225,9 +240,7 @@ class CentralizedTeam(TeamAlgorithm):
                     targets[name] = learners[name].compute_targets(batch)  # type: ignore[attr-defined]
             for name in active:
                 with learners[name].team_rng.scope(numpy=False):
-                    step_losses = learners[name].train_centralized(batch, targets[name])  # type: ignore[attr-defined]
-                for key, value in step_losses.items():
-                    losses[name].setdefault(key, []).append(value)
+                    losses[name].extend(learners[name].train_centralized(batch, targets[name]))  # type: ignore[attr-defined]
         for name, learner in learners.items():
             learner.record_losses(losses[name])  # type: ignore[attr-defined]
             learner.policy.set_training_mode(False)  # acting calls the policy directly, in eval mode

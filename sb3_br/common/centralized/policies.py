@@ -10,15 +10,22 @@ from gymnasium import spaces
 from stable_baselines3.common.policies import ContinuousCritic
 from stable_baselines3.common.torch_layers import FlattenExtractor
 
+from sb3_br.common.ensemble import EnsembleContinuousCritic
 from sb3_br.common.layout import AgentLayout
+from sb3_br.common.updates import fused_adam_kwargs
 
 
 class CentralizedCriticMixin:
     """Mixed into SB3's ``TD3Policy`` / ``SACPolicy``: the actor keeps the agent's own observation
     space, the critic (and its target) read ``[s_0, …, s_{N-1}, a_0, …, a_{N-1}]``.
 
-    Extra keyword argument (the learner fills it in): ``layout``, the agent's place in the team
-    with every agent's flat observation size (``obs_dims``).
+    :param layout: the agent's place in the team with every agent's flat observation size
+        (``obs_dims``; the learner fills it in)
+    :param fused: the critic's twins as one batched matmul per layer
+        (:class:`~sb3_br.common.ensemble.EnsembleContinuousCritic`, same function and same initial
+        numbers per seed) and a fused Adam; ``False`` builds SB3's ``ContinuousCritic``. The
+        learners' ``default_kwargs`` turn it on; ``False`` here is the layout of files saved
+        before the fused critic existed.
     """
 
     critic_kwargs: dict[str, Any]
@@ -28,6 +35,7 @@ class CentralizedCriticMixin:
         self,
         *args: Any,
         layout: AgentLayout | None = None,
+        fused: bool = False,
         **kwargs: Any,
     ) -> None:
         if layout is None or layout.obs_dims is None:
@@ -38,6 +46,11 @@ class CentralizedCriticMixin:
         if kwargs.get("share_features_extractor"):
             raise ValueError("The critic reads every agent's observation, the actor only its own: they cannot share features.")
         self.layout = layout
+        self.fused = bool(fused)
+        if self.fused:
+            kwargs["optimizer_kwargs"] = fused_adam_kwargs(
+                kwargs.get("optimizer_class", th.optim.Adam), kwargs.get("optimizer_kwargs")
+            )
         super().__init__(*args, **kwargs)  # type: ignore[call-arg]
 
     @property
@@ -60,7 +73,8 @@ class CentralizedCriticMixin:
             "features_extractor": FlattenExtractor(space),
             "features_dim": int(space.shape[0]),
         }
-        return ContinuousCritic(**kwargs).to(self.device)
+        critic_class = EnsembleContinuousCritic if self.fused else ContinuousCritic
+        return critic_class(**kwargs).to(self.device)
 
     def with_own_action(self, joint_action: th.Tensor, own_action: th.Tensor) -> th.Tensor:
         """``joint_action`` with agent i's slice replaced by ``own_action`` (the others' stay)."""
@@ -69,5 +83,5 @@ class CentralizedCriticMixin:
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()  # type: ignore[misc]
-        data.update(layout=self.layout)
+        data.update(layout=self.layout, fused=self.fused)
         return data
