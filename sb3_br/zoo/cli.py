@@ -41,6 +41,14 @@ def _add_kwargs_flags(p: argparse.ArgumentParser) -> None:
                    help="override the evaluation env's kwargs (over --env-kwargs)")
 
 
+def _add_backend_flags(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--backend", choices=["local", "ray"], default="local",
+                   help="where the runs train: local processes (--n-jobs), or one Ray task per run")
+    p.add_argument("--ray-address", default=None, metavar="HOST:PORT",
+                   help="with --backend ray: the head of a running Ray cluster (ray start --head --port=6379); "
+                        "default: start a local Ray with --n-jobs CPUs")
+
+
 def _train_parser(sub: Any) -> None:
     p = sub.add_parser("train", help="train a team (or tune it with -optimize)")
     p.add_argument("--algo", default="br_td3", help="algorithm (sb3_br.algos.ALGOS)")
@@ -141,6 +149,7 @@ def _reproduce_parser(sub: Any) -> None:
                         "the committed grid: docs/results/table1)")
     p.add_argument("--report-only", action="store_true",
                    help="train nothing: write table1.md and figure3.png from the records alone")
+    _add_backend_flags(p)
     _add_kwargs_flags(p)
     p.set_defaults(func=_reproduce)
 
@@ -156,6 +165,7 @@ def _study_parser(sub: Any) -> None:
     p.add_argument("--seeds", nargs="+", type=int, default=None, help="seeds (default: the study's)")
     p.add_argument("--budget", type=float, default=None, help="scale factor on n_timesteps (default: the study's)")
     p.add_argument("--device", default="auto", help="torch device of the runs (cpu, cuda, auto)")
+    _add_backend_flags(p)
     p.set_defaults(func=_study)
 
 
@@ -252,6 +262,7 @@ def _reproduce(args: argparse.Namespace, argv: Sequence[str]) -> int:
     _positive("--n-seeds", args.n_seeds)
     opts = ReproduceOptions(out=args.folder, budget=args.budget, n_jobs=args.n_jobs, n_envs=args.n_envs,
                             device=args.device, records=args.records, report_only=args.report_only,
+                            backend=args.backend, ray_address=args.ray_address,
                             hyperparams=parse_key_values(args.hyperparams, "-params"),
                             env_kwargs=parse_key_values(args.env_kwargs, "--env-kwargs"),
                             eval_env_kwargs=parse_key_values(args.eval_env_kwargs, "--eval-env-kwargs"))
@@ -271,7 +282,8 @@ def _study(args: argparse.Namespace, argv: Sequence[str]) -> int:
     from sb3_br.zoo.study import StudyOptions, run_study
 
     run_study(StudyOptions(config=args.config, out=args.folder, records=args.records, n_jobs=args.n_jobs,
-                           report_only=args.report_only, seeds=args.seeds, budget=args.budget, device=args.device))
+                           report_only=args.report_only, seeds=args.seeds, budget=args.budget, device=args.device,
+                           backend=args.backend, ray_address=args.ray_address))
     return 0
 
 

@@ -18,11 +18,13 @@ records alone; a record (or a run folder) made with other settings is a one-line
 silently mixed in. ``table1.md`` (Table 1's shape, the paper's numbers beside the measured ones)
 and ``figure3.png`` are built from the records only: ``--report-only`` rebuilds them without
 training and without the run folders. :mod:`sb3_br.zoo.study` runs its grids through the same
-:func:`run_grid`.
+:func:`run_grid`. ``--backend ray`` trains each cell as a Ray task, on this machine or a cluster
+(:mod:`sb3_br.zoo.ray_backend`); this process still writes every run folder and record.
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
 import pathlib
 import shutil
@@ -115,6 +117,8 @@ class ReproduceOptions:
     device: str = "auto"
     records: str | None = None
     report_only: bool = False
+    backend: str = "local"
+    ray_address: str | None = None
 
     @property
     def records_dir(self) -> pathlib.Path:
@@ -282,17 +286,26 @@ def run_one(spec: RunSpec, device: str = "auto", single_thread: bool = False) ->
 
 
 def run_grid(specs: list[RunSpec], n_jobs: int = 1, device: str = "auto", report_only: bool = False,
-             name: str = "reproduce", detail: str = "") -> dict[int, Record]:
-    """Run every cell of ``specs`` without a record (``n_jobs`` processes); return the records by cell index.
+             name: str = "reproduce", detail: str = "", backend: str = "local",
+             ray_address: str | None = None) -> dict[int, Record]:
+    """Run every cell of ``specs`` without a record; return the records by cell index.
 
     A cell whose run folder finished (``done.json``) but has no record yet is recorded without
     training again. With ``report_only`` nothing trains: the cells without a record stay missing.
 
+    :param n_jobs: local worker processes (``backend="local"``), or the CPUs of the local Ray
+        that ``backend="ray"`` starts without ``ray_address``
     :param name: the command, for the progress lines
     :param detail: appended to the first progress line (budget, output folder)
+    :param backend: ``"local"`` (this machine's processes) or ``"ray"`` (one Ray task per cell,
+        :mod:`sb3_br.zoo.ray_backend`; the driver writes every file, as the local backend does)
+    :param ray_address: ``HOST:PORT`` of a Ray cluster (``backend="ray"``); ``None``: a local Ray
     """
     from tqdm.auto import tqdm
 
+    from sb3_br.zoo.ray_backend import RayGrid, check_backend
+
+    check_backend(backend, ray_address, need_ray=not report_only)
     records: dict[int, Record] = {}
     adopted = 0
     for i, spec in enumerate(specs):
@@ -305,34 +318,45 @@ def run_grid(specs: list[RunSpec], n_jobs: int = 1, device: str = "auto", report
     if report_only:
         print(f"{name}: report only: {len(records)} of {len(specs)} runs recorded in {specs[0].records}{detail}")
         return records
-    print(f"{name}: {len(specs)} runs ({len(records)} finished, skipped; {len(pending)} to run on "
-          f"{min(n_jobs, max(len(pending), 1))} process(es)), records {specs[0].records}{detail}"
-          + (f"; {adopted} finished run folder(s) recorded" if adopted else ""))
-    # The bar only where someone watches; a log file gets the one line per run below.
-    bar = tqdm(total=len(specs), initial=len(records), desc=name, unit="run", disable=not sys.stderr.isatty())
-    start = time.time()
-
-    def finished(i: int, record: Record) -> None:
-        records[i] = record
-        bar.update(1)
-        s = record.summary
-        bar.write(f"[{len(records)}/{len(specs)}] {specs[i].name}: d_ev {s.d_ev}, d_ex {s.d_ex}, "
-                  f"{s.n_evaluations} evaluations, {s.wall_time_s or 0.0:.1f} s")
-
-    try:
-        if n_jobs == 1 or len(pending) <= 1:
-            for i in pending:
-                finished(i, run_one(specs[i], device))
+    with contextlib.ExitStack() as stack:
+        ray_grid = stack.enter_context(RayGrid(ray_address, n_jobs)) if backend == "ray" and pending else None
+        if ray_grid is not None:
+            where = f"as Ray tasks on {ray_grid.where}"
+        elif backend == "ray":
+            where = "as Ray tasks"
         else:
-            # Spawned workers that end with this process (SIGTERM or kill -9): no run trains on unwatched.
-            with worker_pool(min(n_jobs, len(pending))) as pool:
-                futures = {pool.submit(run_one, specs[i], device, True): i for i in pending}
-                while futures:
-                    done, _ = wait(futures, return_when=FIRST_COMPLETED)
-                    for future in done:
-                        finished(futures.pop(future), future.result())
-    finally:
-        bar.close()
+            where = f"on {min(n_jobs, max(len(pending), 1))} process(es)"
+        print(f"{name}: {len(specs)} runs ({len(records)} finished, skipped; {len(pending)} to run {where}), "
+              f"records {specs[0].records}{detail}" + (f"; {adopted} finished run folder(s) recorded" if adopted else ""))
+        # The bar only where someone watches; a log file gets the one line per run below.
+        bar = tqdm(total=len(specs), initial=len(records), desc=name, unit="run", disable=not sys.stderr.isatty())
+        start = time.time()
+
+        def finished(i: int, record: Record) -> None:
+            records[i] = record
+            bar.update(1)
+            s = record.summary
+            bar.write(f"[{len(records)}/{len(specs)}] {specs[i].name}: d_ev {s.d_ev}, d_ex {s.d_ex}, "
+                      f"{s.n_evaluations} evaluations, {s.wall_time_s or 0.0:.1f} s")
+
+        try:
+            if ray_grid is not None:
+                # Each task trains on whatever machine it lands; this process writes its files.
+                for i, record in ray_grid.run({i: specs[i] for i in pending}, device):
+                    finished(i, record)
+            elif n_jobs == 1 or len(pending) <= 1:
+                for i in pending:
+                    finished(i, run_one(specs[i], device))
+            else:
+                # Spawned workers that end with this process (SIGTERM or kill -9): no run trains on unwatched.
+                with worker_pool(min(n_jobs, len(pending))) as pool:
+                    futures = {pool.submit(run_one, specs[i], device, True): i for i in pending}
+                    while futures:
+                        done, _ = wait(futures, return_when=FIRST_COMPLETED)
+                        for future in done:
+                            finished(futures.pop(future), future.result())
+        finally:
+            bar.close()
     print(f"{name}: grid finished in {time.time() - start:.1f} s")
     return records
 
@@ -343,7 +367,8 @@ def reproduce(opts: ReproduceOptions) -> tuple[pathlib.Path, pathlib.Path]:
     specs = plan(opts)
     cfg0 = specs[0].cfg
     records = run_grid(specs, opts.n_jobs, opts.device, opts.report_only, "reproduce",
-                       f", {cfg0.n_timesteps} timesteps each (budget {opts.budget:g}), output {opts.out}")
+                       f", {cfg0.n_timesteps} timesteps each (budget {opts.budget:g}), output {opts.out}",
+                       opts.backend, opts.ray_address)
     table = write_text(pathlib.Path(opts.out, "table1.md"), table1(specs, records, opts))
     notes = figure3(_figure_panels(specs, records), pathlib.Path(opts.out, "figure3.png"))
     for note in notes:

@@ -212,6 +212,8 @@ class StudyOptions:
     :param records: records folder (default ``{out}/records``)
     :param seeds: override the study's seeds
     :param budget: override the study's budget
+    :param backend: ``local`` (processes of this machine) or ``ray`` (a Ray task per cell, :func:`run_grid`)
+    :param ray_address: ``HOST:PORT`` of a Ray cluster for ``backend="ray"`` (``None``: a local Ray)
     """
 
     config: str
@@ -222,6 +224,8 @@ class StudyOptions:
     seeds: list[int] | None = None
     budget: float | None = None
     device: str = "auto"
+    backend: str = "local"
+    ray_address: str | None = None
 
 
 def cell_config(study: Study, setting: StudySetting, variant: StudyVariant, budget: float) -> RunConfig:
@@ -370,7 +374,7 @@ def run_study(opts: StudyOptions) -> dict[str, pathlib.Path]:
     out, records_dir = output_folders(study, opts)
     budget = study.budget if opts.budget is None else opts.budget
     records = run_grid(specs, opts.n_jobs, opts.device, opts.report_only, "study",
-                       f", budget {budget:g}, output {out}")
+                       f", budget {budget:g}, output {out}", opts.backend, opts.ray_address)
     if study.report == "benchmark":
         from sb3_br.zoo.stats import write_benchmark_report
 
