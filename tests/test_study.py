@@ -63,7 +63,7 @@ def _error(argv: list[str], capsys: pytest.CaptureFixture[str]) -> str:
         ({"variants": [{"name": "v", "algo": "maddpg", "hyperparams": {"cost_estimate": "max"}}]},
          "tiny.yml: variants[0] (v): hyperparams (maddpg): unknown key 'cost_estimate'"),
         ({"variants": [{"name": "v", "algo": "itd3", "hyperparams": {"gamma": "high"}}]},
-         "tiny.yml: variants[0] (v): hyperparams (itd3): 'gamma' must be a number, got 'high' (str)"),
+         "tiny.yml: variants[0] (v): hyperparams (itd3): 'gamma' must be a number in [0, 1], got 'high' (str)"),
         ({"variants": [{"name": "v", "algo": "br_td3-d", "env_kwargs": {"goal_radus": 0.1}}]},
          "tiny.yml: variants[0] (v): env_kwargs: unknown key 'goal_radus'; did you mean 'goal_radius'?"),
         ({"variants": [{"name": "v", "algo": "br_td3-n", "hyperparams": {"br_mode": "dyadic"}}]},
