@@ -32,17 +32,13 @@ from stable_baselines3.common.policies import ContinuousCritic
 from stable_baselines3.common.torch_layers import FlattenExtractor
 from torch import nn
 
+from sb3_br.common.br.policies import BestResponse
 from sb3_br.common.ensemble import (
     EnsembleBestResponse,
     EnsembleContinuousCritic,
     EnsembleMLP,
     load_from_separate,
 )
-
-try:
-    from sb3_br.common.br.policies import BestResponse
-except ImportError:
-    from sb3_br.common.br_policy import BestResponse  # type: ignore[no-redef]
 
 OBS_DIM, JOINT_ACT_DIM, OWN_ACT_DIM, OTHER_ACT_DIMS, BATCH, NET_ARCH = 14, 6, 2, (2, 2), 1024, [64, 64]
 

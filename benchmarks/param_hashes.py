@@ -107,17 +107,18 @@ def fingerprint(algo: str, options: dict[str, Any], n_transitions: int, fused: b
             "acts": _digest(list(actions.values())), "eval": _digest(evaluation)}
 
 
-def in_separate_layout(fused: Any, separate: Any) -> Any:
-    """A copy of the separate policy ``separate`` holding the fused policy's numbers."""
+def in_separate_layout(fused: Any, separate: Any) -> dict[str, th.Tensor]:
+    """The fused policy's tensors under the separate policy's ``state_dict`` keys."""
     from sb3_br.common.ensemble import EnsembleBestResponse, EnsembleContinuousCritic, load_into_separate
 
-    clone = copy.deepcopy(separate)
+    state = {}
     for name, module in fused.named_children():
         if isinstance(module, (EnsembleContinuousCritic, EnsembleBestResponse)):
-            load_into_separate(getattr(clone, name), module)
-        else:
-            getattr(clone, name).load_state_dict(module.state_dict())
-    return clone
+            twin = copy.deepcopy(getattr(separate, name))  # a network only: SAC's actor holds graph tensors
+            load_into_separate(twin, module)
+            module = twin
+        state.update({f"{name}.{key}": value for key, value in module.state_dict().items()})
+    return state
 
 
 def fused_distance(algo: str, options: dict[str, Any], n_transitions: int) -> tuple[float, float]:
@@ -127,7 +128,7 @@ def fused_distance(algo: str, options: dict[str, Any], n_transitions: int) -> tu
     worst, scale = 0.0, 0.0
     for name in fused.agent_names:
         sep = separate.agents[name].policy
-        mapped = in_separate_layout(fused.agents[name].policy, sep).state_dict()
+        mapped = in_separate_layout(fused.agents[name].policy, sep)
         for key, value in sep.state_dict().items():
             worst = max(worst, float((mapped[key] - value).abs().max()))
             scale = max(scale, float(value.abs().max()))

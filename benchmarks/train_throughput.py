@@ -1,15 +1,20 @@
-"""Training throughput of the team runner and the br-AC learners, beside plain SB3 TD3.
+"""Training throughput of the team runner and the learners, beside plain SB3 TD3 / SAC.
 
-Prints, in one run (medians of a few repeats):
+Prints, in one run (medians of a few repeats, interleaved so that load from other processes hits
+every variant alike):
 
 * joint steps/s of the team runner (br-TD3, 3 agents, collection only) with 1 and 64 worlds,
   beside SB3 TD3 collecting on a single-agent env of the same sizes (obs 14, action 2);
-* gradient steps/s of one br-TD3 and one br-SAC agent at batch 1,024, (64, 64) networks,
-  beside SB3 TD3 and SAC with the same sizes;
+* gradient steps/s of one agent at batch 1,024, (64, 64) networks: SB3 TD3, br-TD3 fused (the
+  default) and ``fused=False`` (SB3's separate networks), SB3 SAC, br-SAC fused and separate,
+  MADDPG fused and separate, each with its ratio to SB3 TD3 and to its own SB3 base;
+* the cost of one greedy evaluation episode (100 steps, 3 agents) on one world and, per
+  episode, on 10 worlds played side by side;
 * the wall time this implies for one run of the paper's protocol (Tables A1-A3): 1,000,000 joint
-  steps, 5,000 gradient steps per agent for 3 agents, 500 greedy evaluation episodes of 100 steps.
+  steps, 5,000 gradient steps per agent for 3 agents, 500 greedy evaluation episodes of 100 steps
+  (on one world, as the configs evaluate).
 
-Usage: ``python benchmarks/train_throughput.py [--repeats 3]``
+Usage: ``python benchmarks/train_throughput.py [--repeats 5]``
 """
 
 from __future__ import annotations
@@ -26,10 +31,12 @@ from stable_baselines3 import SAC, TD3
 from stable_baselines3.common.noise import NormalActionNoise
 
 import envs
-from sb3_br import BRSAC, BRTD3
+from sb3_br import BRSAC, BRTD3, MADDPG
+from sb3_br.common.evaluation import evaluate_team
 
 OBS_DIM, ACT_DIM, N_AGENTS, BATCH = 14, 2, 3, 1024
-PROTOCOL = {"joint_steps": 1_000_000, "grad_steps_per_agent": 5_000, "eval_steps": 500 * 100}
+PROTOCOL = {"joint_steps": 1_000_000, "grad_steps_per_agent": 5_000, "eval_episodes": 500}
+EPISODE = 100  # steps of an evaluation episode (the protocol's max_cycles)
 
 
 class SameSizeEnv(gym.Env):
@@ -85,33 +92,58 @@ def sb3_collection_rate(steps: int, repeats: int) -> float:
     return median_rate(run, repeats)
 
 
-def team_grad_rate(team_cls: type, steps: int, repeats: int) -> float:
-    """Gradient steps/s of one agent of a br team at batch 1,024."""
+def interleaved_rates(fns: dict[str, Callable[[], int]], repeats: int) -> dict[str, float]:
+    """Median units/s of each ``fn`` (which returns the units it did); every repeat runs each in turn."""
+    for fn in fns.values():  # warm-up: allocator, optimizer state, kernels
+        fn()
+    rates: dict[str, list[float]] = {name: [] for name in fns}
+    for _ in range(repeats):
+        for name, fn in fns.items():
+            start = time.perf_counter()
+            units = fn()
+            rates[name].append(units / (time.perf_counter() - start))
+    return {name: statistics.median(values) for name, values in rates.items()}
+
+
+def team_grad_step(team_cls: type, steps: int, **kwargs: object) -> Callable[[], int]:
+    """``steps`` gradient steps of agent 0 of a 3-agent team at batch 1,024, buffers filled first."""
     venv = envs.make_vec("CooperativeCollection-v0", 64, n_agents=N_AGENTS)
-    model = team_cls("MlpPolicy", venv, seed=0, learning_starts=10**9, buffer_size=200_000, batch_size=BATCH)
+    model = team_cls("MlpPolicy", venv, seed=0, learning_starts=10**9, buffer_size=200_000, batch_size=BATCH, **kwargs)
     model.learn(64 * 40, log_interval=None)  # fill the buffers, no training
-    return median_rate(lambda: (model.train_agents(steps, agents=["agent_0"]), steps)[1], repeats)
+    return lambda: (model.train_agents(steps, agents=["agent_0"]), steps)[1]
 
 
-def sb3_grad_rate(cls: type, steps: int, repeats: int) -> float:
-    """Gradient steps/s of plain SB3 TD3/SAC with the same sizes."""
+def sb3_grad_step(cls: type, steps: int) -> Callable[[], int]:
+    """``steps`` gradient steps of plain SB3 TD3/SAC with the same sizes."""
     model = cls("MlpPolicy", SameSizeEnv(), seed=0, learning_starts=10**9, buffer_size=200_000,
                 batch_size=BATCH, policy_kwargs={"net_arch": [64, 64]})
     model.learn(2_600, log_interval=None)
-    return median_rate(lambda: (model.train(steps, BATCH), steps)[1], repeats)
+    return lambda: (model.train(steps, BATCH), steps)[1]
 
 
-def protocol_hours(collect_rate: float, grad_rate: float) -> float:
-    """Wall hours of one paper run: collection + every agent's gradient steps + evaluation."""
-    seconds = (PROTOCOL["joint_steps"] + PROTOCOL["eval_steps"]) / collect_rate
-    seconds += N_AGENTS * PROTOCOL["grad_steps_per_agent"] / grad_rate
-    return seconds / 3600
+def eval_episode_seconds(n_worlds: int, repeats: int) -> float:
+    """Seconds per greedy evaluation episode of a br-TD3 team (3 agents, 100 steps) on ``n_worlds`` worlds."""
+    venv = envs.make_vec("CooperativeCollection-v0", 64, n_agents=N_AGENTS)
+    model = BRTD3("MlpPolicy", venv, seed=0, learning_starts=10**9, buffer_size=10_000)
+    eval_env = envs.make_vec("CooperativeCollection-v0", n_worlds, n_agents=N_AGENTS, max_cycles=EPISODE)
+    episodes = 2 * n_worlds
+    rate = median_rate(lambda: (evaluate_team(model, eval_env, n_eval_episodes=episodes, seed=0), episodes)[1], repeats)
+    return 1 / rate
+
+
+def protocol_seconds(collect_rate: float, grad_rate: float, eval_episode: float) -> tuple[float, float, float]:
+    """Seconds of one paper run: collection, every agent's gradient steps, evaluation."""
+    return (
+        PROTOCOL["joint_steps"] / collect_rate,
+        N_AGENTS * PROTOCOL["grad_steps_per_agent"] / grad_rate,
+        PROTOCOL["eval_episodes"] * eval_episode,
+    )
 
 
 def main() -> None:
     """Measure and print the tables."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--repeats", type=int, default=5)
     args = parser.parse_args()
     th.set_num_threads(1)
     r = args.repeats
@@ -128,29 +160,43 @@ def main() -> None:
     for name, rate in collect.items():
         print(f"{name:<46}{rate:>14,.0f}{rate / base:>8.2f}")
 
-    grads = {
-        "SB3 TD3 (baseline)": sb3_grad_rate(TD3, 100, r),
-        "br-TD3 agent (dyadic, N=3)": team_grad_rate(BRTD3, 100, r),
-        "SB3 SAC": sb3_grad_rate(SAC, 100, r),
-        "br-SAC agent (dyadic, N=3)": team_grad_rate(BRSAC, 100, r),
+    # name -> (the SB3 learner it is compared with, one timed unit of its gradient steps)
+    variants: dict[str, tuple[str, Callable[[], int]]] = {
+        "SB3 TD3 (baseline)": ("SB3 TD3 (baseline)", sb3_grad_step(TD3, 40)),
+        "br-TD3 agent (dyadic, N=3), fused": ("SB3 TD3 (baseline)", team_grad_step(BRTD3, 40)),
+        "br-TD3 agent, fused=False": ("SB3 TD3 (baseline)", team_grad_step(BRTD3, 40, policy_kwargs={"fused": False})),
+        "MADDPG agent (N=3), fused": ("SB3 TD3 (baseline)", team_grad_step(MADDPG, 40)),
+        "MADDPG agent, fused=False": ("SB3 TD3 (baseline)", team_grad_step(MADDPG, 40, policy_kwargs={"fused": False})),
+        "SB3 SAC": ("SB3 SAC", sb3_grad_step(SAC, 20)),
+        "br-SAC agent (dyadic, N=3), fused": ("SB3 SAC", team_grad_step(BRSAC, 20)),
+        "br-SAC agent, fused=False": ("SB3 SAC", team_grad_step(BRSAC, 20, policy_kwargs={"fused": False})),
     }
-    base = grads["SB3 TD3 (baseline)"]
-    print(f"\n{'gradient steps, batch 1,024, (64, 64)':<46}{'steps/s':>14}{'x TD3':>8}")
+    grads = interleaved_rates({name: fn for name, (_, fn) in variants.items()}, r)
+    td3 = grads["SB3 TD3 (baseline)"]
+    print(f"\n{'gradient steps, batch 1,024, (64, 64)':<46}{'steps/s':>14}{'x TD3':>8}{'x SB3 base':>12}")
     for name, rate in grads.items():
-        print(f"{name:<46}{rate:>14,.0f}{rate / base:>8.2f}")
+        print(f"{name:<46}{rate:>14,.0f}{rate / td3:>8.2f}{rate / grads[variants[name][0]]:>12.2f}")
 
-    print("\nOne run of the paper's protocol (1M joint steps, 3 x 5,000 gradient steps, 500 eval episodes):")
+    one_world, ten_worlds = eval_episode_seconds(1, r), eval_episode_seconds(10, r)
+    print(f"\ngreedy evaluation episode ({EPISODE} steps, br-TD3, 3 agents): {one_world * 1e3:.0f} ms on one world, "
+          f"{ten_worlds * 1e3:.0f} ms per episode on 10 worlds side by side")
+
+    print("\nOne run of the paper's protocol (1M joint steps, 3 x 5,000 gradient steps, 500 eval episodes on one world):")
     # br-TD3 explores with Gaussian noise (the configs' setting), br-SAC by sampling its policy.
     one, noisy, many = (collect[k] for k in ("team runner br-TD3, 3 agents, n_envs=1",
                                              "  the same with Gaussian action noise",
                                              "team runner br-TD3, 3 agents, n_envs=64"))
     for algo, label, rate, g in (
-        ("br-TD3", "n_envs=1", noisy, grads["br-TD3 agent (dyadic, N=3)"]),
-        ("br-SAC", "n_envs=1", one, grads["br-SAC agent (dyadic, N=3)"]),
-        ("br-TD3", "n_envs=64", many, grads["br-TD3 agent (dyadic, N=3)"]),
-        ("br-SAC", "n_envs=64", many, grads["br-SAC agent (dyadic, N=3)"]),
+        ("br-TD3", "n_envs=1", noisy, grads["br-TD3 agent (dyadic, N=3), fused"]),
+        ("br-SAC", "n_envs=1", one, grads["br-SAC agent (dyadic, N=3), fused"]),
+        ("br-TD3", "n_envs=64", many, grads["br-TD3 agent (dyadic, N=3), fused"]),
+        ("br-SAC", "n_envs=64", many, grads["br-SAC agent (dyadic, N=3), fused"]),
     ):
-        print(f"  {algo:<7} {label:<10} ~{protocol_hours(rate, g):.2f} h")
+        collect_s, grad_s, eval_s = protocol_seconds(rate, g, one_world)
+        total = collect_s + grad_s + eval_s
+        batched = total - eval_s + PROTOCOL["eval_episodes"] * ten_worlds
+        print(f"  {algo:<7} {label:<10} ~{total:,.0f} s = {total / 3600:.2f} h (collection {collect_s:,.0f} s, "
+              f"gradient steps {grad_s:,.0f} s, evaluation {eval_s:,.0f} s; ~{batched:,.0f} s evaluating on 10 worlds)")
 
 
 if __name__ == "__main__":

@@ -21,6 +21,7 @@ from stable_baselines3.sac.policies import SACPolicy
 from stable_baselines3.td3.policies import TD3Policy
 from torch import nn
 
+from sb3_br.common.br.policies import BestResponse
 from sb3_br.common.ensemble import (
     EnsembleBestResponse,
     EnsembleContinuousCritic,
@@ -29,11 +30,6 @@ from sb3_br.common.ensemble import (
     load_from_separate,
     load_into_separate,
 )
-
-try:
-    from sb3_br.common.br.policies import BestResponse
-except ImportError:
-    from sb3_br.common.br_policy import BestResponse  # type: ignore[no-redef]
 
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
 

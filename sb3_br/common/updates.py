@@ -63,7 +63,7 @@ class LossLog:
 
     def add(self, key: str, value: th.Tensor) -> None:
         """Keep ``value`` (a tensor of one number) under ``key``."""
-        self._values[key].append(value.detach().reshape(-1))
+        self._values[key].append(value.detach())
 
     def extend(self, values: dict[str, th.Tensor]) -> None:
         """Keep every ``key: value`` of one step."""
@@ -72,7 +72,11 @@ class LossLog:
 
     def means(self) -> dict[str, float]:
         """The mean of each key's values over the round (one read per key), as SB3's ``np.mean`` of ``.item()``s."""
-        return {key: float(np.mean(th.cat(values).tolist())) for key, values in self._values.items() if values}
+        return {
+            key: float(np.mean(th.cat([v.reshape(-1) for v in values]).tolist()))
+            for key, values in self._values.items()
+            if values
+        }
 
 
 def fused_adam_kwargs(optimizer_class: type[th.optim.Optimizer], optimizer_kwargs: dict[str, Any] | None) -> dict[str, Any]:

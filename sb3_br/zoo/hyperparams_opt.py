@@ -42,7 +42,11 @@ def sample_entropy_params(trial: Any) -> dict[str, Any]:
 
 
 def sample_br_params(trial: Any) -> dict[str, Any]:
-    """The best-response model of br-AC: one network (``nature``, Eq. 17) or N-1 (``dyadic``, Eq. 18)."""
+    """The best-response model of br-AC: one network (``nature``, Eq. 17) or N-1 (``dyadic``, Eq. 18).
+
+    The ablation switches ``use_native_critic`` and ``use_best_response`` are not tuned: they stay
+    on (their default) unless a config sets them (``docs/algorithms.md``, "Ablations").
+    """
     return {"br_mode": trial.suggest_categorical("br_mode", ["dyadic", "nature"])}
 
 
