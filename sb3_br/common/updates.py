@@ -8,6 +8,7 @@ Used by ``train()`` of br-TD3 / br-SAC and ``train_centralized`` of MADDPG / MAS
 
 from __future__ import annotations
 
+import functools
 from collections import defaultdict
 from collections.abc import Iterable
 from typing import Any
@@ -80,8 +81,8 @@ class LossLog:
 
 
 def fused_adam_kwargs(optimizer_class: type[th.optim.Optimizer], optimizer_kwargs: dict[str, Any] | None) -> dict[str, Any]:
-    """``optimizer_kwargs`` with ``fused=True`` when the optimizer is Adam and no implementation
-    (``fused`` / ``foreach``) was chosen.
+    """``optimizer_kwargs`` with ``fused=True`` when the optimizer is Adam (or AdamW), no
+    implementation (``fused`` / ``foreach``) was chosen, and this torch has a fused CPU Adam (2.4+).
 
     The fused implementation updates every tensor of a network in one kernel call; on one CPU
     thread it measured 4-6x faster than the default for-loop on a twin critic. The maths is
@@ -91,9 +92,21 @@ def fused_adam_kwargs(optimizer_class: type[th.optim.Optimizer], optimizer_kwarg
     :param optimizer_kwargs: the policy's optimizer keyword arguments (not modified)
     """
     kwargs = dict(optimizer_kwargs or {})
-    if optimizer_class in (th.optim.Adam, th.optim.AdamW) and not {"fused", "foreach"} & set(kwargs):
+    chosen = {"fused", "foreach"} & set(kwargs)
+    if optimizer_class in (th.optim.Adam, th.optim.AdamW) and not chosen and _fused_adam_on_cpu():
         kwargs["fused"] = True
     return kwargs
+
+
+@functools.cache
+def _fused_adam_on_cpu() -> bool:
+    """Whether this torch has a fused Adam for CPU tensors (from 2.4 on; the networks are built
+    on the CPU and moved to their device afterwards)."""
+    try:
+        th.optim.Adam([th.zeros(1, requires_grad=True)], fused=True)
+    except (RuntimeError, TypeError, ValueError):
+        return False
+    return True
 
 
 def parameters(modules: Iterable[nn.Module | None]) -> list[nn.Parameter]:
