@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Mapping
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 import torch as th
@@ -164,29 +164,46 @@ class PendingRows:
         return ready
 
 
+class RowSink(Protocol):
+    """Where an agent's buffer rows go: its learner's buffer (``"local"``) or its worker (:mod:`~sb3_br.common.remote`)."""
+
+    def store(self, row: tuple[np.ndarray, ...]) -> None:
+        """Store one row ``(obs, next_obs, joint_action, joint_reward, terminated, truncated)``."""
+
+
+def store_row(learner: OffPolicyAlgorithm, layout: AgentLayout, row: tuple[np.ndarray, ...]) -> None:
+    """Put one row of an agent's transitions in its own buffer: what it may see, nothing more.
+
+    A learner with ``store_team_transition`` (the br-AC family) stores ``(s_i, a, r, ...)``; any
+    other stores what an independent learner may see (:func:`store_own_transition`).
+
+    :param row: ``(obs, next_obs, joint_action, joint_reward, terminated, truncated)``, each (B, ...)
+    """
+    store = getattr(learner, "store_team_transition", None)
+    if store is not None:
+        store(*row)
+    else:
+        store_own_transition(learner, layout, *row)
+
+
 def store_step(
-    learners: Mapping[str, OffPolicyAlgorithm],
+    sinks: Mapping[str, RowSink],
     layouts: Mapping[str, AgentLayout],
     pending: Mapping[str, PendingRows],
     obs: dict[str, np.ndarray],
     step: TeamStep,
 ) -> None:
-    """Put each agent's transition of one joint step in its own buffer (what it may see, nothing
-    more), only from the worlds where it acted, with its own termination and truncation flags.
+    """Hand each agent's transition of one joint step to its learner (:func:`store_row` stores it),
+    only from the worlds where it acted, with its own termination and truncation flags.
 
-    A learner with ``store_team_transition`` (the br-AC family) stores ``(s_i, a, r, ...)``; any
-    other stores what an independent learner may see (:func:`store_own_transition`).
+    :param sinks: agent -> where its rows go (the team's learner handles)
     """
-    for name, learner in learners.items():
+    for name, sink in sinks.items():
         i = layouts[name].agent_index
         fields = (obs[name], step.next_observations[name], step.joint_action, step.joint_reward,
                   step.agent_terminated[:, i], step.agent_truncated[:, i])
-        store = getattr(learner, "store_team_transition", None)
         for row in pending[name].rows(fields, step.active[:, i]):
-            if store is not None:
-                store(*row)
-            else:
-                store_own_transition(learner, layouts[name], *row)
+            sink.store(row)
 
 
 def sample_action(learner: OffPolicyAlgorithm, obs: np.ndarray, active: np.ndarray) -> np.ndarray:
@@ -228,7 +245,8 @@ def check_agents_may_leave(
             "read every agent's transition at the same buffer row; use an env where all agents finish together."
         )
     for agent, learner in learners.items():
-        if step.active.shape[0] > 1 and getattr(learner.replay_buffer, "optimize_memory_usage", False):
+        # The learner's flag, not its buffer's: with workers the buffer lives in another process.
+        if step.active.shape[0] > 1 and getattr(learner, "optimize_memory_usage", False):
             raise ValueError(
                 f"Agent {name!r} left the episode before the others; agent {agent!r}'s buffer uses "
                 "optimize_memory_usage=True, which reads the next observation from the next row (use False)."

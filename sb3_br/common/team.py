@@ -11,6 +11,7 @@ import io
 import sys
 import time
 from collections import deque
+from collections.abc import Mapping
 from typing import Any, ClassVar
 
 import numpy as np
@@ -22,7 +23,7 @@ from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.type_aliases import MaybeCallback
 from stable_baselines3.common.utils import configure_logger
 
-from sb3_br.common import save_load
+from sb3_br.common import remote, save_load
 from sb3_br.common.agent_view import (
     AgentSpaceEnv,
     PendingRows,
@@ -41,9 +42,9 @@ from sb3_br.common.vec_env import MultiAgentVecEnv, TeamStep, as_team_env
 
 # Keyword arguments that belong to the team, never forwarded to a learner as such.
 _TEAM_KWARGS = ("seed", "verbose", "tensorboard_log", "device")
-# Team attributes that are rebuilt on load, not saved: the env, the learners (saved one by one), the logger,
-# and the (at most B - 1 per agent) transitions waiting for a whole buffer row.
-_NOT_SAVED = ("env", "agents", "_logger", "_last_obs", "ep_info_buffer", "_pending_rows")
+# Team attributes that are rebuilt on load, not saved: the env, the learners (saved one by one) and their
+# handles (workers), the logger, and the (at most B - 1 per agent) transitions waiting for a whole buffer row.
+_NOT_SAVED = ("env", "agents", "_handles", "_logger", "_last_obs", "ep_info_buffer", "_pending_rows")
 
 
 def _own_copy(kwargs: dict[str, Any]) -> dict[str, Any]:
@@ -65,6 +66,12 @@ class TeamAlgorithm:
     :param verbose: 0 silent, 1 progress logs (stdout), 2 debug
     :param tensorboard_log: folder for TensorBoard logs (``None``: none)
     :param device: torch device of every learner
+    :param learners: where each agent's learner trains: ``"local"`` (in this process, one after
+        another), ``"process"`` (each in a worker process of its own, in parallel) or ``"ray"``
+        (each a Ray actor, possibly on other machines); see :mod:`sb3_br.common.remote`. Same seed,
+        same numbers in every mode. Not for MADDPG and MASAC, which train on every agent's data at once
+    :param ray_address: ``HOST:PORT`` of the Ray cluster for ``learners="ray"`` (``None``: the Ray
+        this process runs, or a new local one)
     :param learner_kwargs: SB3 keyword arguments of every learner (``learning_rate``,
         ``buffer_size``, ``learning_starts``, ``batch_size``, ``tau``, ``gamma``, ``train_freq``,
         ``gradient_steps``, ``action_noise``, ``policy_kwargs``, ...)
@@ -81,6 +88,11 @@ class TeamAlgorithm:
     the joint action and a reward of 0 for it. Each agent's return and length are its own
     (``ep_info_buffer`` entries hold ``r_agents`` and ``l_agents``). The centralized teams (MADDPG,
     MASAC) read every agent's buffer at the same row and refuse such envs.
+
+    With ``learners="process"`` or ``"ray"`` the team's process keeps an acting copy of each learner
+    (``agents``), whose actor follows every training round and whose whole state follows at the end
+    of ``learn()`` and on ``save()``; the buffers live with the workers (read them through
+    ``replay_buffer``). ``close()`` ends the workers.
     """
 
     learner_class: ClassVar[type[OffPolicyAlgorithm]]
@@ -100,9 +112,15 @@ class TeamAlgorithm:
         verbose: int = 0,
         tensorboard_log: str | None = None,
         device: str = "auto",
+        learners: str = "local",
+        ray_address: str | None = None,
         _init_setup_model: bool = True,
         **learner_kwargs: Any,
     ) -> None:
+        remote.check_learners(learners, type(self).__name__, hasattr(self, "_centralized_batch"), ray_address)
+        self.learners = learners
+        self.ray_address = ray_address
+        self._handles: dict[str, remote.LearnerHandle] = {}
         self.policy = policy
         self.seed = seed
         self.verbose = verbose
@@ -185,6 +203,32 @@ class TeamAlgorithm:
             self.agents[name] = learner
         self.set_logger(self.logger)  # train_agents() works before learn(), with a stdout-only logger
         self._eval_mode()
+        self._start_learners()
+
+    def _start_learners(self) -> None:
+        """One handle per agent (``learners``): with workers, each started from the agent's learner here."""
+        remote.close_handles(self._handles)
+        env_spaces = None
+        if self.env is not None:
+            env_spaces = {name: (self.observation_spaces[name], self.action_spaces[name], self.n_envs)
+                          for name in self.agent_names}
+        self._handles = remote.start_handles(self.learners, self.agents, self.layouts, env_spaces, self.device,
+                                             self.ray_address)
+
+    def _sync_learners(self) -> None:
+        """Bring each worker's learner (all networks, optimizers, counters) into its acting copy here."""
+        remote.sync_handles(self._handles)
+
+    def close(self) -> None:
+        """End the learners' workers (``learners="process"`` or ``"ray"``), after bringing their state here.
+
+        The team still predicts, saves and exports afterwards; the workers' replay buffers are gone
+        (save them first with :meth:`save_replay_buffer`). Nothing to do with ``"local"`` learners.
+        """
+        try:
+            self._sync_learners()
+        finally:
+            remote.close_handles(self._handles)
 
     def _eval_mode(self) -> None:
         """Every policy in eval mode: acting and predict call the policies directly."""
@@ -211,9 +255,10 @@ class TeamAlgorithm:
             learner.set_logger(PrefixedLogger(logger, name))
 
     @property
-    def replay_buffer(self) -> dict[str, Any] | None:
-        """Every agent's replay buffer, agent -> buffer (``None`` before the learners exist)."""
-        return {name: learner.replay_buffer for name, learner in self.agents.items()} or None
+    def replay_buffer(self) -> Mapping[str, Any] | None:
+        """Every agent's replay buffer, agent -> buffer, read from its learner when asked for (``None``
+        before the learners exist)."""
+        return remote.ReplayBuffers({name: self._handles[name] for name in self.agents}) if self.agents else None
 
     def get_env(self) -> MultiAgentVecEnv | None:
         """The team's multi-agent vec env."""
@@ -368,6 +413,7 @@ class TeamAlgorithm:
         while self.num_timesteps < total_timesteps:
             if not self._team_step(callback, log_interval):
                 break
+        self._sync_learners()  # the workers' learners, whole, in the acting copies (agents)
         callback.on_rollout_end()
         callback.on_training_end()
         return self
@@ -395,7 +441,7 @@ class TeamAlgorithm:
             # (CentralizedTeam._centralized_batch), so every buffer must hold every row.
             check_agents_may_leave(type(self).__name__, hasattr(self, "_centralized_batch"), self.agents, step)
         assert self._pending_rows is not None
-        store_step(self.agents, self.layouts, self._pending_rows, obs, step)
+        store_step(self._handles, self.layouts, self._pending_rows, obs, step)
         n_finished = self._update_episodes(step, log_interval)
         self._last_obs = step.observations
         due = self._schedule.due(self.agents, self.n_envs, n_finished, self.num_timesteps)
@@ -421,21 +467,16 @@ class TeamAlgorithm:
         return len(done)
 
     def train_agents(self, gradient_steps: dict[str, int] | int, agents: list[str] | None = None) -> None:
-        """Run each agent's own SB3 ``train()`` from its own buffer, in its own random stream.
+        """Run each agent's own SB3 ``train()`` from its own buffer, in its own random stream
+        (with workers, the rounds of all agents run in parallel).
 
         :param gradient_steps: agent -> number of steps, or one number for every agent
         :param agents: restrict to these agents (default: all, or the keys of ``gradient_steps``)
         """
         if isinstance(gradient_steps, int):
             gradient_steps = {name: gradient_steps for name in (agents or list(self.agents))}
-        for name, steps in gradient_steps.items():
-            if agents is not None and name not in agents:
-                continue
-            learner = self.agents[name]
-            learner._update_current_progress_remaining(self.num_timesteps, max(self._total_timesteps, 1))
-            with learner.team_rng:
-                learner.train(gradient_steps=steps, batch_size=learner.batch_size)
-            learner.policy.set_training_mode(False)  # acting calls the policy directly, in eval mode
+        rounds = {name: steps for name, steps in gradient_steps.items() if agents is None or name in agents}
+        remote.run_rounds(self._handles, rounds, self.num_timesteps, max(self._total_timesteps, 1))
 
     def dump_logs(self) -> None:
         """Write rollout and time statistics (SB3's ``_dump_logs`` for a team)."""
@@ -463,6 +504,7 @@ class TeamAlgorithm:
 
     def save(self, path: Any) -> None:
         """Write every agent (and the team's layout) to one zip file, atomically."""
+        self._sync_learners()
         state = {k: v for k, v in self.__dict__.items() if k not in _NOT_SAVED}
         agent_files = {}
         for name in self.agent_names:
@@ -472,13 +514,25 @@ class TeamAlgorithm:
         save_load.save_team_zip(path, type(self).__name__, state, agent_files)
 
     @classmethod
-    def load(cls, path: Any, env: Any = None, device: str = "auto", **kwargs: Any) -> TeamAlgorithm:
+    def load(
+        cls,
+        path: Any,
+        env: Any = None,
+        device: str = "auto",
+        learners: str = "local",
+        ray_address: str | None = None,
+        **kwargs: Any,
+    ) -> TeamAlgorithm:
         """Load a team saved by :meth:`save`; ``env`` must have the same agents and spaces.
 
         :param env: the env to continue on (``None``: predict only, until :meth:`set_env`)
         :param device: torch device of every learner
+        :param learners: where the learners train from now on (whatever the saved team used), see
+            :class:`TeamAlgorithm`
+        :param ray_address: the Ray cluster for ``learners="ray"``
         :param kwargs: passed to each learner's SB3 ``load``
         """
+        remote.check_learners(learners, cls.__name__, hasattr(cls, "_centralized_batch"), ray_address)
         saved = save_load.load_team_zip(path)
         if saved.meta["class"] != cls.__name__:
             raise ValueError(
@@ -487,8 +541,8 @@ class TeamAlgorithm:
             )
         team = cls.__new__(cls)
         team.__dict__.update(saved.state)
-        team.__dict__.update(env=None, agents={}, _logger=None, _last_obs=None, _pending_rows=None)
-        team.device = device
+        team.__dict__.update(env=None, agents={}, _handles={}, _logger=None, _last_obs=None, _pending_rows=None)
+        team.device, team.learners, team.ray_address = device, learners, ray_address
         team.ep_info_buffer = deque(maxlen=team.stats_window_size)
         # SB3's load seeds the env it is given (its _setup_model); without one, nothing is seeded.
         team._env_seed = team.seed if env is not None else None
@@ -506,11 +560,12 @@ class TeamAlgorithm:
             )
         team.set_logger(team.logger)
         team._eval_mode()
+        team._start_learners()
         return team
 
     def save_replay_buffer(self, path: Any) -> None:
         """Write every agent's replay buffer to one file, atomically."""
-        save_load.save_buffers_zip(path, {name: self.agents[name].replay_buffer for name in self.agent_names})
+        save_load.save_buffers_zip(path, {name: self._handles[name].replay_buffer() for name in self.agent_names})
 
     def load_replay_buffer(self, path: Any) -> None:
         """Load every agent's replay buffer written by :meth:`save_replay_buffer`."""
@@ -525,8 +580,7 @@ class TeamAlgorithm:
                 raise ValueError(
                     f"Agent {name!r}: the saved buffer holds {buffer.n_envs} worlds, the learner runs {learner.n_envs}."
                 )
-            buffer.device = learner.device
-            learner.replay_buffer = buffer
+            self._handles[name].set_replay_buffer(buffer)
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}(agents={self.agent_names}, n_envs={self.env.num_envs if self.env else None})"
