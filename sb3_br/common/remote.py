@@ -41,6 +41,7 @@ from abc import ABC, abstractmethod
 from collections.abc import Iterator, Mapping
 from typing import Any, ClassVar
 
+import numpy as np
 import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.buffers import ReplayBuffer
@@ -181,6 +182,9 @@ class LearnerServer:
 
     def set_replay_buffer(self, buffer: ReplayBuffer) -> None:
         """Use ``buffer`` as the learner's replay buffer (on the learner's device)."""
+        for key, value in vars(buffer).items():
+            if isinstance(value, np.ndarray) and not value.flags.writeable:  # Ray hands arrays over read-only
+                setattr(buffer, key, value.copy())
         buffer.device = self.learner.device
         self.learner.replay_buffer = buffer
 
