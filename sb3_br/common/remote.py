@@ -147,11 +147,13 @@ class LearnerServer:
         self.learner.set_logger(self.recorder)
         return os.getpid()
 
-    def _store(self, rows: list[Row]) -> None:
-        for row in rows:
-            store_row(self.learner, self.layout, row)
+    def _store(self, rows: Row | None) -> None:
+        """Add the rows of :func:`pack_rows` one by one, as the team's process would have."""
+        if rows is not None:
+            for k in range(len(rows[0])):
+                store_row(self.learner, self.layout, tuple(field[k] for field in rows))
 
-    def train(self, rows: list[Row], acting: dict[str, Any], steps: int, num_timesteps: int,
+    def train(self, rows: Row | None, acting: dict[str, Any], steps: int, num_timesteps: int,
               total_timesteps: int) -> dict[str, Any]:
         """Store ``rows``, run ``steps`` gradient steps in the agent's stream, return what the acting copy needs.
 
@@ -168,14 +170,14 @@ class LearnerServer:
         return {"actor": actor.state_dict(), "sde": _sde_matrices(actor), "team_rng": learner.team_rng,  # type: ignore[attr-defined]
                 "n_updates": learner._n_updates, "records": self.recorder.take()}
 
-    def state(self, rows: list[Row]) -> bytes:
+    def state(self, rows: Row | None) -> bytes:
         """Store ``rows`` and return the learner's SB3 zip (everything but its buffer)."""
         self._store(rows)
         buffer = io.BytesIO()
         self.learner.save(buffer)
         return buffer.getvalue()
 
-    def replay_buffer(self, rows: list[Row]) -> ReplayBuffer | None:
+    def replay_buffer(self, rows: Row | None) -> ReplayBuffer | None:
         """Store ``rows`` and return the learner's replay buffer."""
         self._store(rows)
         return self.learner.replay_buffer
@@ -221,6 +223,14 @@ def serve(conn: Any, parent_pid: int, use_prctl: bool) -> None:
 
 
 # ---------------------------------------------------------------------------------------- the team side
+def pack_rows(rows: list[Row]) -> Row | None:
+    """Rows waiting for a worker as one array per field, (k, B, ...): a thousand rows of small arrays
+    pickle a hundred times slower one by one. ``None`` when no row waits."""
+    if not rows:
+        return None
+    return tuple(np.stack(field) for field in zip(*rows))
+
+
 def apply_state(learner: OffPolicyAlgorithm, saved: bytes) -> None:
     """Make ``learner`` (an acting copy) the learner saved in ``saved``, in place, but for what the team owns.
 
@@ -362,9 +372,9 @@ class RemoteHandle(LearnerHandle):
         self._submit(method, *args)
         return self._result()
 
-    def _take_rows(self) -> list[Row]:
+    def _take_rows(self) -> Row | None:
         rows, self._rows = self._rows, []
-        return rows
+        return pack_rows(rows)
 
     def store(self, row: Row) -> None:
         """Keep the row until the next request carries it to the worker."""
