@@ -180,7 +180,7 @@ class KillWorker(BaseCallback):
         return True
 
 
-def test_a_failing_or_dead_worker_is_an_error_naming_its_agent():
+def test_a_failing_or_dead_worker_is_an_error_naming_its_agent(tmp_path):
     model = ITD3("MlpPolicy", make_env("batched"), seed=0, learners="process", **TINY)
     # An error inside the worker's learner comes back as one line, its traceback as a note.
     with pytest.raises(RuntimeError, match=r"agent 'agent_0' \(worker process \d+\) failed in train\(\): ValueError") as info:
@@ -191,6 +191,9 @@ def test_a_failing_or_dead_worker_is_an_error_naming_its_agent():
     with pytest.raises(RuntimeError, match=r"agent 'agent_1' \(worker process \d+\) died \(killed by signal SIGKILL\)"):
         model.learn(10_000, callback=KillWorker("agent_1", at_step=40))
     assert model.num_timesteps < 400
+    with pytest.raises(RuntimeError, match=r"agent 'agent_1' .* died .*: its learner and buffer are lost"):
+        model.save(tmp_path / "broken.zip")  # never a file with a stale learner in it
+    assert not (tmp_path / "broken.zip").exists()
     model.close()  # does not wait on the dead worker; ends the other
     wait_until(lambda: _gone(pids), what=f"workers {pids} to end")
 

@@ -293,6 +293,11 @@ class LearnerHandle(ABC):
     def close(self) -> None:
         """End the learner's worker, if any (idempotent)."""
 
+    @property
+    def alive(self) -> bool:
+        """Whether the learner answers (always, in the team's process)."""
+        return True
+
 
 class LocalHandle(LearnerHandle):
     """The learner trains in the team's process, exactly as the team always ran it."""
@@ -347,6 +352,12 @@ class RemoteHandle(LearnerHandle):
         self._rows: list[Row] = []
         self._outstanding: str | None = None
         self._closed = False
+        self._lost: str | None = None  # how the worker died, once it did
+
+    @property
+    def alive(self) -> bool:
+        """Whether the worker is still there to answer (not closed, not dead)."""
+        return not self._closed and self._lost is None
 
     @abstractmethod
     def _send(self, method: str, args: tuple[Any, ...]) -> None: ...
@@ -355,6 +366,9 @@ class RemoteHandle(LearnerHandle):
     def _receive(self, method: str) -> Any: ...
 
     def _submit(self, method: str, *args: Any) -> None:
+        if self._lost is not None:
+            raise RuntimeError(f"The learner of agent {self.agent!r} ({self.where}) {self._lost}: its learner and "
+                               "buffer are lost; load the last saved team to go on.")
         if self._closed:
             raise RuntimeError(f"The learner of agent {self.agent!r} was closed (close()): its worker and replay "
                                "buffer are gone; load the saved team again to go on training.")
@@ -466,9 +480,9 @@ class ProcessHandle(RemoteHandle):
         code = self._process.exitcode
         how = (f"killed by signal {signal.Signals(-code).name}" if code is not None and code < 0
                else f"exit status {code}")
-        self._closed = True
-        return RuntimeError(f"The learner of agent {self.agent!r} ({self.where}) died ({how}) "
-                            f"while the team waited for {method}(); the agent's learner and buffer are lost.")
+        self._lost = f"died ({how}) while the team waited for {method}()"
+        return RuntimeError(f"The learner of agent {self.agent!r} ({self.where}) {self._lost}; the agent's learner "
+                            "and buffer are lost.")
 
     def _send(self, method: str, args: tuple[Any, ...]) -> None:
         data = pickle.dumps((method, args), protocol=pickle.HIGHEST_PROTOCOL)
@@ -544,10 +558,9 @@ class RayHandle(RemoteHandle):
             cause = exc.cause if isinstance(exc.cause, BaseException) else exc
             raise self._failed(method, f"{type(cause).__name__}: {cause}".splitlines()[0]) from None
         except exceptions.RayError as exc:
-            self._closed = True
             first = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
-            raise RuntimeError(f"The learner of agent {self.agent!r} ({self.where}) died while the team waited "
-                               f"for {method}(): {first}") from None
+            self._lost = f"died while the team waited for {method}() ({first})"
+            raise RuntimeError(f"The learner of agent {self.agent!r} ({self.where}) {self._lost}") from None
 
     def close(self) -> None:
         """End the actor (idempotent)."""
@@ -677,10 +690,17 @@ def sync_handles(handles: Mapping[str, LearnerHandle]) -> None:
         _finish_all(started, "finish_sync")
 
 
-def close_handles(handles: Mapping[str, LearnerHandle]) -> None:
-    """End every worker (idempotent; a dead worker is skipped)."""
-    for handle in handles.values():
-        handle.close()
+def close_handles(handles: Mapping[str, LearnerHandle], sync: bool = False) -> None:
+    """End every worker (idempotent; a dead worker is skipped).
+
+    :param sync: first bring every live worker's learner into its acting copy (:func:`sync_handles`)
+    """
+    try:
+        if sync:
+            sync_handles({name: handle for name, handle in handles.items() if handle.alive})
+    finally:
+        for handle in handles.values():
+            handle.close()
 
 
 class ReplayBuffers(Mapping):

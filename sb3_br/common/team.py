@@ -225,10 +225,7 @@ class TeamAlgorithm:
         The team still predicts, saves and exports afterwards; the workers' replay buffers are gone
         (save them first with :meth:`save_replay_buffer`). Nothing to do with ``"local"`` learners.
         """
-        try:
-            self._sync_learners()
-        finally:
-            remote.close_handles(self._handles)
+        remote.close_handles(self._handles, sync=True)
 
     def _eval_mode(self) -> None:
         """Every policy in eval mode: acting and predict call the policies directly."""
