@@ -11,7 +11,7 @@ from stable_baselines3.common.type_aliases import ReplayBufferSamples
 from torch.nn import functional as F
 
 from sb3_br.br_sac.policies import BRSACPolicy
-from sb3_br.common.br.learner import BRLearnerMixin, BRTeam, cost_estimate
+from sb3_br.common.br.learner import BRLearnerMixin, BRTargets, BRTeam
 from sb3_br.common.updates import LossLog, parameters, polyak_update_all, target_pairs
 
 
@@ -21,7 +21,8 @@ class BRSACLearner(BRLearnerMixin, SAC):
 
     The entropy coefficient is learned from α0 = 0.2 (``ent_coef="auto_0.2"``, step 7 in ``docs/algorithms.md``)
     with target entropy ``-d``. Extra parameters (``layout``, ``br_mode``, ``cost_estimate``,
-    the ablation switches ``use_native_critic`` and ``use_best_response``): see
+    the ablation switches ``use_native_critic`` and ``use_best_response``, the teams'
+    ``agent_teams`` and ``opponents``, ``br_consensus``): see
     :class:`~sb3_br.common.br.learner.BRLearnerMixin`; the others are SAC's.
     """
 
@@ -41,16 +42,22 @@ class BRSACLearner(BRLearnerMixin, SAC):
         losses.add("ent_coef_loss", ent_coef_loss)
         return ent_coef
 
-    @th.no_grad()
     def compute_targets(
         self, data: ReplayBufferSamples, ent_coef: th.Tensor
     ) -> tuple[th.Tensor, th.Tensor | None, th.Tensor]:
         """Steps 2-5 of the br-AC update (``docs/algorithms.md``): targets ``(y_int, y_nat)`` of the
         task and native critics and the cost ``ĉ_i``, (batch, 1) each; ``y_nat`` is ``None``
-        without a native critic."""
+        without a native critic. With general-sum opponents see :meth:`compute_all_targets`."""
+        targets = self.compute_all_targets(data, ent_coef)
+        return targets.y_int, targets.y_nat, targets.cost
+
+    @th.no_grad()
+    def compute_all_targets(self, data: ReplayBufferSamples, ent_coef: th.Tensor) -> BRTargets:
+        """:meth:`compute_targets` and the general-sum opponents' critic targets (§6.1), from the same
+        next actions (one sample of ``a_i'``); the opponents' targets have no entropy term."""
         policy = self.policy
         i = self.layout.agent_index
-        cost = cost_estimate(data.rewards, i, self.cost_estimate)  # 2. Eq. 14 (GetCost)
+        cost = self.agent_cost(data.rewards)  # 2. Eq. 14 (GetCost), over agent i's own team
         reward = data.rewards[:, i : i + 1]
         next_obs, not_done = data.next_observations, 1 - data.dones
         # 3. Next own action sampled from the current policy; the others' from π_br† (without a
@@ -66,16 +73,17 @@ class BRSACLearner(BRLearnerMixin, SAC):
             next_cost = th.cat(self.native_critic_target(next_obs, next_own), dim=1).max(dim=1, keepdim=True)[0]
             y_nat = cost + not_done * self.gamma * next_cost
         # 5. Task target, Eq. 16, with the entropy term (br-SAC only).
-        next_q = th.cat(self.critic_target(next_obs, policy.joint_action(next_own, next_others)), dim=1)
+        next_joint = policy.joint_action(next_own, next_others)
+        next_q = th.cat(self.critic_target(next_obs, next_joint), dim=1)
         soft_q = next_q.min(dim=1, keepdim=True)[0] - ent_coef * next_log_prob.reshape(-1, 1)
         y_int = reward + not_done * self.gamma * soft_q
-        return y_int, y_nat, cost
+        return BRTargets(y_int, y_nat, cost, self.opponent_targets(data, next_joint))
 
     def train(self, gradient_steps: int, batch_size: int = 64) -> None:
         """br-SAC update, steps 1-7 of ``docs/algorithms.md`` (Eqs. 14-18), ``gradient_steps`` times."""
         policy = self.policy
         policy.set_training_mode(True)
-        critics = [net for net in (self.critic, self.native_critic) if net is not None]
+        critics = [net for net in (self.critic, self.native_critic, self.opponent_critic) if net is not None]
         optimizers = [net.optimizer for net in (self.actor, *critics, self.br) if net is not None]
         if self.ent_coef_optimizer is not None:
             optimizers.append(self.ent_coef_optimizer)
@@ -84,12 +92,13 @@ class BRSACLearner(BRLearnerMixin, SAC):
             (self.critic, self.critic_target),
             (self.native_critic, self.native_critic_target),
             (self.br, self.br_target),
+            (self.opponent_critic, self.opponent_critic_target),
         )
         actor_params, br_params = parameters([self.actor]), parameters([self.br])
         losses = LossLog()
         for gradient_step in range(gradient_steps):
             # 1. A batch of (s_i, a, r, d, s_i') from D_i: a and r are joint.
-            data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)  # type: ignore[union-attr]
+            data, rows = self.sample_batch(batch_size)
             obs = data.observations
             # 7. Entropy coefficient (learned, target entropy -d), from the current policy's log-prob.
             act_pi, log_prob = self.actor.action_log_prob(obs)
@@ -97,8 +106,9 @@ class BRSACLearner(BRLearnerMixin, SAC):
             ent_coef = self._entropy_step(log_prob, losses)
             losses.add("ent_coef", ent_coef)
 
-            # 2.-5. Cost estimate (Eq. 14) and the two critics' targets (Eqs. 15, 16).
-            y_int, y_nat, cost = self.compute_targets(data, ent_coef)
+            # 2.-5. Cost estimate (Eq. 14) and the critics' targets (Eqs. 15, 16; §6.1's opponents' critics).
+            all_targets = self.compute_all_targets(data, ent_coef)
+            y_int, y_nat, cost = all_targets.y_int, all_targets.y_nat, all_targets.cost
 
             # 4./5. Regress both twins of each critic (0.5 · MSE as SB3's SAC); task critic on the
             # stored joint action. No shared parameter: one backward of the sum, one step each.
@@ -109,6 +119,11 @@ class BRSACLearner(BRLearnerMixin, SAC):
                 native_loss = 0.5 * sum(F.mse_loss(q, y_nat) for q in self.native_critic(obs, own_action))
                 loss = loss + native_loss
                 losses.add("native_critic_loss", native_loss)  # type: ignore[arg-type]
+            opponent_loss = self.opponent_critic_loss(obs, data.actions, all_targets.y_opponents)
+            if opponent_loss is not None:
+                opponent_loss = 0.5 * opponent_loss
+                loss = loss + opponent_loss
+                losses.add("opponent_critic_loss", opponent_loss)
             for net in critics:
                 net.optimizer.zero_grad()
             loss.backward()  # type: ignore[union-attr]
@@ -129,16 +144,15 @@ class BRSACLearner(BRLearnerMixin, SAC):
             actor_loss.backward(inputs=actor_params)
             self.actor.optimizer.step()
             losses.add("actor_loss", actor_loss)
-            # Followers (cooperative): maximize Q_int,1 given the leader's (detached) action. A
-            # second pass, unlike br-TD3's one: the actor loss reads min_k Q_int,k, the br loss
-            # Q_int,1, so their gradients w.r.t. π_br differ.
+            # Followers given the leader's (detached) action: teammates maximize Q_int,1, opponents
+            # minimize it or maximize their own critic (§6.1). A second pass, unlike br-TD3's one:
+            # the actor loss reads min_k Q_int,k, the br loss Q_int,1, so their gradients w.r.t. π_br differ.
             if self.br is not None:
-                act = act_pi.detach()
-                br_loss = -self.critic.q1_forward(obs, policy.joint_action(act, self.br(obs, act))).mean()
+                br_loss, br_value = self.best_response_loss(obs, act_pi.detach(), rows, losses)
                 self.br.optimizer.zero_grad()
                 br_loss.backward(inputs=br_params)
                 self.br.optimizer.step()
-                losses.add("br_loss", br_loss)
+                losses.add("br_loss", br_value)
 
             if gradient_step % self.target_update_interval == 0:
                 polyak_update_all(sources, targets, self.tau)

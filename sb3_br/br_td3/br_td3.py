@@ -11,7 +11,8 @@ from stable_baselines3.common.type_aliases import ReplayBufferSamples
 from torch.nn import functional as F
 
 from sb3_br.br_td3.policies import BRTD3Policy
-from sb3_br.common.br.learner import BRLearnerMixin, BRTeam, cost_estimate
+from sb3_br.common.br.learner import BRLearnerMixin, BRTargets, BRTeam
+from sb3_br.common.br.teams import scale_head_gradients
 from sb3_br.common.updates import LossLog, parameters, polyak_update_all, target_pairs
 
 
@@ -20,21 +21,28 @@ class BRTD3Learner(BRLearnerMixin, TD3):
     the best-response networks, and whose buffer ``D_i`` holds ``(s_i, a, r, done, timeout, s_i')``.
 
     Extra parameters (``layout``, ``br_mode``, ``cost_estimate``, the ablation switches
-    ``use_native_critic`` and ``use_best_response``): see
+    ``use_native_critic`` and ``use_best_response``, the teams' ``agent_teams`` and ``opponents``,
+    ``br_consensus``): see
     :class:`~sb3_br.common.br.learner.BRLearnerMixin`; the others are TD3's.
     """
 
     policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"MlpPolicy": BRTD3Policy}
     policy: BRTD3Policy
 
-    @th.no_grad()
     def compute_targets(self, data: ReplayBufferSamples) -> tuple[th.Tensor, th.Tensor | None, th.Tensor]:
         """Steps 2-5 of the br-AC update (``docs/algorithms.md``): targets ``(y_int, y_nat)`` of the
         task and native critics and the cost ``ĉ_i``, (batch, 1) each; ``y_nat`` is ``None``
-        without a native critic."""
+        without a native critic. With general-sum opponents see :meth:`compute_all_targets`."""
+        targets = self.compute_all_targets(data)
+        return targets.y_int, targets.y_nat, targets.cost
+
+    @th.no_grad()
+    def compute_all_targets(self, data: ReplayBufferSamples) -> BRTargets:
+        """:meth:`compute_targets` and the general-sum opponents' critic targets (§6.1), from the same
+        next actions (one draw of the target-policy noise)."""
         policy = self.policy
         i = self.layout.agent_index
-        cost = cost_estimate(data.rewards, i, self.cost_estimate)  # 2. Eq. 14 (GetCost)
+        cost = self.agent_cost(data.rewards)  # 2. Eq. 14 (GetCost), over agent i's own team
         reward = data.rewards[:, i : i + 1]
         next_obs, not_done = data.next_observations, 1 - data.dones
         # 3. Next actions from the targets: own with clipped target-policy noise, others from π_br†
@@ -52,15 +60,16 @@ class BRTD3Learner(BRLearnerMixin, TD3):
             next_cost = th.cat(self.native_critic_target(next_obs, next_own), dim=1).max(dim=1, keepdim=True)[0]
             y_nat = cost + not_done * self.gamma * next_cost
         # 5. Task target, Eq. 16: min of the twins on the anticipated joint action.
-        next_q = th.cat(self.critic_target(next_obs, policy.joint_action(next_own, next_others)), dim=1)
+        next_joint = policy.joint_action(next_own, next_others)
+        next_q = th.cat(self.critic_target(next_obs, next_joint), dim=1)
         y_int = reward + not_done * self.gamma * next_q.min(dim=1, keepdim=True)[0]
-        return y_int, y_nat, cost
+        return BRTargets(y_int, y_nat, cost, self.opponent_targets(data, next_joint))
 
     def train(self, gradient_steps: int, batch_size: int = 100) -> None:
         """br-TD3 update, steps 1-6 of ``docs/algorithms.md`` (Eqs. 14-18), ``gradient_steps`` times."""
         policy = self.policy
         policy.set_training_mode(True)
-        critics = [net for net in (self.critic, self.native_critic) if net is not None]
+        critics = [net for net in (self.critic, self.native_critic, self.opponent_critic) if net is not None]
         leaders = [net for net in (self.actor, self.br) if net is not None]  # the actor and its followers
         self._update_learning_rate([net.optimizer for net in (*leaders, *critics)])
         sources, targets = target_pairs(
@@ -68,16 +77,23 @@ class BRTD3Learner(BRLearnerMixin, TD3):
             (self.native_critic, self.native_critic_target),
             (self.actor, self.actor_target),
             (self.br, self.br_target),
+            (self.opponent_critic, self.opponent_critic_target),
         )
-        leader_params = parameters(leaders)
+        # One backward for the actor and its followers while every head's objective is ±Q_int,1
+        # (docs/algorithms.md); otherwise the actor's, then the best response's own.
+        single_backward = self.br is None or self.br_single_backward
+        leader_params = parameters(leaders if single_backward else [self.actor])
+        br_params = parameters([self.br])
+        head_signs = self.roles.task_critic_signs
         losses = LossLog()
         for _ in range(gradient_steps):
             self._n_updates += 1
             # 1. A batch of (s_i, a, r, d, s_i') from D_i: a and r are joint.
-            data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)  # type: ignore[union-attr]
+            data, rows = self.sample_batch(batch_size)
             obs = data.observations
-            # 2.-5. Cost estimate (Eq. 14) and the two critics' targets (Eqs. 15, 16).
-            y_int, y_nat, cost = self.compute_targets(data)
+            # 2.-5. Cost estimate (Eq. 14) and the critics' targets (Eqs. 15, 16; §6.1's opponents' critics).
+            all_targets = self.compute_all_targets(data)
+            y_int, y_nat, cost = all_targets.y_int, all_targets.y_nat, all_targets.cost
 
             # 4./5. Regress both twins of each critic; the task critic on the stored joint action.
             # The critics share no parameter, so one backward of the losses' sum gives each its own
@@ -89,6 +105,10 @@ class BRTD3Learner(BRLearnerMixin, TD3):
                 native_loss = sum(F.mse_loss(q, y_nat) for q in self.native_critic(obs, own_action))
                 loss = loss + native_loss
                 losses.add("native_critic_loss", native_loss)  # type: ignore[arg-type]
+            opponent_loss = self.opponent_critic_loss(obs, data.actions, all_targets.y_opponents)
+            if opponent_loss is not None:
+                loss = loss + opponent_loss
+                losses.add("opponent_critic_loss", opponent_loss)
             for net in critics:
                 net.optimizer.zero_grad()
             loss.backward()  # type: ignore[union-attr]
@@ -99,7 +119,8 @@ class BRTD3Learner(BRLearnerMixin, TD3):
 
             # 6. Delayed policy updates.
             if self._n_updates % self.policy_delay == 0:
-                # Leader and followers in one forward and one backward. The actor loss evaluates
+                # Leader and followers in one forward and one backward (while single_backward, see
+                # docs/algorithms.md for the competitive heads). The actor loss evaluates
                 # Q_int,1(s_i, (ã_i, π_br(s_i, ã_i))), the very values of the br loss; the native
                 # critic does not depend on π_br and ã_i is a constant to it, so the actor loss's
                 # gradient w.r.t. π_br's parameters is the br loss's. The gradient reaches ã_i also
@@ -112,14 +133,34 @@ class BRTD3Learner(BRLearnerMixin, TD3):
                     actor_loss = -(q_int - self.native_critic.q1_forward(obs, act)).mean()
                 else:
                     actor_loss = -q_int.mean()  # ablation: Q_int alone
-                for net in leaders:
-                    net.optimizer.zero_grad()
-                actor_loss.backward(inputs=leader_params)
-                for net in leaders:
-                    net.optimizer.step()
-                losses.add("actor_loss", actor_loss)
-                if self.br is not None:  # followers (cooperative): maximize Q_int given the leader's action
-                    losses.add("br_loss", -q_int.detach().mean())
+                if single_backward:
+                    for net in leaders:
+                        net.optimizer.zero_grad()
+                    actor_loss.backward(inputs=leader_params)
+                    if self.br is not None and not self.roles.one_team:
+                        # Zero-sum opponents minimize Q_int,1: their heads' gradient is the negative (exact).
+                        scale_head_gradients(self.br, head_signs)
+                    for net in leaders:
+                        net.optimizer.step()
+                    losses.add("actor_loss", actor_loss)
+                    if self.br is not None:  # followers: maximize (teammates) or minimize Q_int,1 given the leader's action
+                        if self.roles.one_team:
+                            losses.add("br_loss", -q_int.detach().mean())
+                        else:
+                            losses.add("br_loss", -q_int.detach().mean() * (sum(head_signs) / len(head_signs)))
+                            losses.add("br_opponent_loss", q_int.detach().mean())  # zero-sum: minimize Q_int,1
+                else:
+                    # General-sum opponents (their own critics) or shared predictions: two passes.
+                    self.actor.optimizer.zero_grad()
+                    actor_loss.backward(inputs=leader_params)
+                    self.actor.optimizer.step()
+                    losses.add("actor_loss", actor_loss)
+                    act = act.detach()
+                    br_loss, br_value = self.best_response_loss(obs, act, rows, losses)
+                    self.br.optimizer.zero_grad()  # type: ignore[union-attr]
+                    br_loss.backward(inputs=br_params)
+                    self.br.optimizer.step()  # type: ignore[union-attr]
+                    losses.add("br_loss", br_value)
                 polyak_update_all(sources, targets, self.tau)
 
         self._record_losses(losses)

@@ -21,6 +21,7 @@ import numpy as np
 from envs.core import WorldConfig
 from sb3_br.common.br.learner import COST_ESTIMATES
 from sb3_br.common.br.policies import BR_MODES
+from sb3_br.common.br.teams import OPPONENT_MODES
 from sb3_br.common.team import TeamAlgorithm
 from sb3_br.zoo.utils import ZooError
 
@@ -61,6 +62,13 @@ def _str(v: Any) -> str | None:
 
 def _mapping(v: Any) -> str | None:
     return None if isinstance(v, dict) else "a mapping"
+
+
+def _teams(v: Any) -> str | None:
+    """A mapping agent -> team name (the env's agents are checked when the team is built), or null."""
+    ok = v is None or (isinstance(v, dict) and all(
+        isinstance(k, str) and not isinstance(t, bool) and isinstance(t, (str, int)) and t != "" for k, t in v.items()))
+    return None if ok else "a mapping of agent names to team names (e.g. {adversary_0: adversaries, agent_0: good})"
 
 
 def _anything(v: Any) -> str | None:
@@ -167,6 +175,9 @@ _ALGO_TYPES: dict[str, Check] = {
     "target_entropy": _target_entropy,
     "br_mode": _choice(*BR_MODES),
     "cost_estimate": _choice(*COST_ESTIMATES),
+    "teams": _teams,  # §6.1 (docs/algorithms.md, "Competitive and mixed teams")
+    "opponents": _choice(*OPPONENT_MODES),
+    "br_consensus": _NON_NEGATIVE,  # §6.2: λ of the shared best-response predictions
     "policy_delay": _pos_int,
     "target_policy_noise": _NON_NEGATIVE,
     "target_noise_clip": _NON_NEGATIVE,
@@ -192,7 +203,7 @@ RESERVED = {
 # Arguments the team fills in for each learner (its place in the team) and the ones SB3's
 # subclasses pass to their base class (capabilities, classes): never a hyperparameter in a file.
 _NOT_HYPERPARAMS = {
-    "self", "policy", "env", "_init_setup_model", "layout", "monitor_wrapper",
+    "self", "policy", "env", "_init_setup_model", "layout", "agent_teams", "monitor_wrapper",
     "sde_support", "supported_action_spaces", "support_multi_env", "replay_buffer_class",
 }  # fmt: skip
 

@@ -62,8 +62,28 @@ class JointReplayBuffer(ReplayBuffer):
         reward = np.asarray(reward, dtype=np.float32).reshape(self.n_envs, self.layout.n_agents)
         super().add(obs, next_obs, action, reward, done, infos)
 
+    def sample_indexed(
+        self, batch_size: int, env: VecNormalize | None = None
+    ) -> tuple[ReplayBufferSamples, tuple[np.ndarray, np.ndarray]]:
+        """``sample`` with the rows it drew, ``(samples, (slots, worlds))``: the very draws of SB3's
+        ``sample`` (slots, then worlds, from the global generator), so the batch is the same.
+
+        The rows are what ``br_consensus`` hands the team (``docs/algorithms.md``, "Shared
+        best-response predictions"): the same joint transitions in every agent's buffer.
+        """
+        upper_bound = self.buffer_size if self.full else self.pos
+        batch_inds = np.random.randint(0, upper_bound, size=batch_size)
+        env_indices = np.random.randint(0, high=self.n_envs, size=(len(batch_inds),))
+        return self._samples_at(batch_inds, env_indices, env), (batch_inds, env_indices)
+
     def _get_samples(self, batch_inds: np.ndarray, env: VecNormalize | None = None) -> ReplayBufferSamples:
         env_indices = np.random.randint(0, high=self.n_envs, size=(len(batch_inds),))
+        return self._samples_at(batch_inds, env_indices, env)
+
+    def _samples_at(
+        self, batch_inds: np.ndarray, env_indices: np.ndarray, env: VecNormalize | None = None
+    ) -> ReplayBufferSamples:
+        """The samples at rows ``(batch_inds, env_indices)``."""
         data = (
             self._normalize_obs(self.observations[batch_inds, env_indices, :], env),
             self.actions[batch_inds, env_indices, :],

@@ -71,6 +71,16 @@ class BestResponse(nn.Module):
         return th.cat([head(x) for head in self.heads], dim=1)
 
 
+class OpponentCritics(nn.ModuleList):
+    """Agent i's critics ``Q_j^(i)(s_i, a)`` of its general-sum opponents' rewards (§6.1), one twin
+    critic per opponent j, agent order (``docs/algorithms.md``, "Competitive and mixed teams")."""
+
+    def set_training_mode(self, mode: bool) -> None:
+        """Train/eval mode of every critic."""
+        for critic in self:
+            critic.set_training_mode(mode)  # type: ignore[operator]
+
+
 def insert_own_action(own: th.Tensor, others: th.Tensor, own_offset: int) -> th.Tensor:
     """Joint action ``(a_0 … a_{N-1})`` from ``a_i`` and ``a_-i`` (both in agent order)."""
     return th.cat([others[:, :own_offset], own, others[:, own_offset:]], dim=1)
@@ -92,6 +102,8 @@ class BRPolicyMixin:
         turn it on; ``False`` here is the layout of files saved before the fused networks existed.
     :param use_native_critic: build the native cost critic (the learner's ablation switch)
     :param use_best_response: build the best response (the learner's ablation switch)
+    :param opponent_critics: number of general-sum opponents, one critic ``Q_j^(i)(s_i, a)`` of each
+        one's reward (§6.1; the learner fills it in from its teams)
     """
 
     observation_space: spaces.Space
@@ -104,6 +116,8 @@ class BRPolicyMixin:
     native_critic_target: ContinuousCritic | None
     br: nn.Module | None
     br_target: nn.Module | None
+    opponent_critic: OpponentCritics | None
+    opponent_critic_target: OpponentCritics | None
 
     def __init__(
         self,
@@ -114,6 +128,7 @@ class BRPolicyMixin:
         fused: bool = False,
         use_native_critic: bool = True,
         use_best_response: bool = True,
+        opponent_critics: int = 0,
         **kwargs: Any,
     ) -> None:
         # The layout is set before the host's __init__, which builds the networks and needs it.
@@ -125,6 +140,7 @@ class BRPolicyMixin:
         self.fused = bool(fused)
         self.use_native_critic = bool(use_native_critic)
         self.use_best_response = bool(use_best_response)
+        self.opponent_critics = int(opponent_critics)
         best_response_heads(br_mode, layout.other_action_dims)  # a bad br_mode fails before anything is built
         if self.fused:
             kwargs["optimizer_kwargs"] = fused_adam_kwargs(
@@ -146,6 +162,8 @@ class BRPolicyMixin:
             self.native_critic.set_training_mode(mode)
         if self.br is not None:
             self.br.train(mode)
+        if self.opponent_critic is not None:
+            self.opponent_critic.set_training_mode(mode)
 
     @property
     def joint_action_space(self) -> spaces.Box:
@@ -179,11 +197,16 @@ class BRPolicyMixin:
             return EnsembleBestResponse(obs_dim, own_dim, heads, arch, activation).to(self.device)
         return BestResponse(obs_dim, own_dim, self.layout.other_action_dims, self.br_mode, arch, activation).to(self.device)
 
+    def make_opponent_critics(self) -> OpponentCritics:
+        """The general-sum opponents' critics ``Q_j^(i)(s_i, a)`` over the joint action, twin each (§6.1)."""
+        return OpponentCritics(self._critic(self.joint_action_space, None) for _ in range(self.opponent_critics))
+
     def _build_br(self, lr_schedule: Schedule) -> None:
-        """Native critic, best response (each unless switched off), their targets (equal at
-        start) and optimizers."""
+        """Native critic, best response (each unless switched off), the opponents' critics (with
+        general-sum opponents), their targets (equal at start) and optimizers."""
         self.native_critic = self.native_critic_target = None
         self.br = self.br_target = None
+        self.opponent_critic = self.opponent_critic_target = None
         if self.use_native_critic:
             self.native_critic = self.make_native_critic()
             self.native_critic_target = self.make_native_critic()
@@ -198,6 +221,15 @@ class BRPolicyMixin:
             self.br_target.load_state_dict(self.br.state_dict())
             self.br.optimizer = self.optimizer_class(self.br.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs)
             self.br_target.train(False)
+        # Built last: the other networks draw the very initial numbers they draw without opponents.
+        if self.opponent_critics > 0:
+            self.opponent_critic = self.make_opponent_critics()
+            self.opponent_critic_target = self.make_opponent_critics()
+            self.opponent_critic_target.load_state_dict(self.opponent_critic.state_dict())
+            self.opponent_critic.optimizer = self.optimizer_class(  # type: ignore[assignment]
+                self.opponent_critic.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs
+            )
+            self.opponent_critic_target.set_training_mode(False)
 
     def joint_action(self, own: th.Tensor, others: th.Tensor) -> th.Tensor:
         """Joint action from this agent's action and the (predicted) others', agent order."""
@@ -220,4 +252,5 @@ class BRPolicyMixin:
             "fused": self.fused,
             "use_native_critic": self.use_native_critic,
             "use_best_response": self.use_best_response,
+            "opponent_critics": self.opponent_critics,
         }
