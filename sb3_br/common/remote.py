@@ -7,10 +7,11 @@ or set its replay buffer, close. Three kinds (``learners=`` of the team):
 - ``"local"`` (:class:`LocalHandle`): the learner in the team's process trains itself, one agent
   after another: the loop as it always was, with the same numbers.
 - ``"process"`` (:class:`ProcessHandle`): the learner, its buffer and its training live in a
-  ``spawn`` worker process (:func:`serve`), reached over a pipe; the worker ends with its parent
-  (:func:`~sb3_br.zoo.workers.watch_parent`).
-- ``"ray"`` (:class:`RayHandle`): the same worker code (:class:`LearnerServer`) as a Ray actor
-  (``num_cpus=1``), so the learners can sit on other machines of a Ray cluster.
+  ``spawn`` worker process (:func:`~sb3_br.common.learner_server.serve`), reached over a pipe;
+  the worker ends with its parent (:func:`~sb3_br.zoo.workers.watch_parent`).
+- ``"ray"`` (:class:`~sb3_br.common.remote_ray.RayHandle`): the same worker code
+  (:class:`~sb3_br.common.learner_server.LearnerServer`) as a Ray actor (``num_cpus=1``), so the
+  learners can sit on other machines of a Ray cluster.
 
 With a worker, the team's process keeps a full learner per agent as its *acting copy*: its policy
 acts (exploration, ``predict``, evaluation, export), its schedule and noise are read there, and it
@@ -27,43 +28,33 @@ back with the result -- and every draw happens in the order it happens in-proces
 
 from __future__ import annotations
 
-import contextlib
 import io
-import logging
 import multiprocessing
 import os
 import pickle
 import signal
 import threading
-import traceback
 import weakref
 from abc import ABC, abstractmethod
 from collections.abc import Iterator, Mapping
 from typing import Any, ClassVar
 
-import numpy as np
-import torch as th
-from gymnasium import spaces
 from stable_baselines3.common.buffers import ReplayBuffer
-from stable_baselines3.common.logger import Logger
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.save_util import load_from_zip_file, recursive_setattr
 
-from sb3_br.common.agent_view import AgentSpaceEnv, store_row
+from sb3_br.common.agent_view import store_row
 from sb3_br.common.layout import AgentLayout
+from sb3_br.common.learner_server import Row, Spaces, pack_rows, serve
 
 LEARNER_MODES = ("local", "process", "ray")
 # Seconds between two looks at a worker that has not answered yet (is it still alive?).
 POLL_S = 0.1
 # Seconds a closing worker gets to answer and exit before it is terminated.
 CLOSE_S = 5.0
-# Seconds a Ray actor may wait for a free CPU of its cluster before the team gives up.
-RAY_START_S = 120.0
 # Attributes of a learner that the team's process owns (it acts and counts): a worker's copies are
 # stale between rounds and never overwrite the acting copy's.
 TEAM_OWNED = ("num_timesteps", "_total_timesteps", "action_noise", "team_rng")
-Row = tuple[Any, ...]
-Spaces = tuple[spaces.Space, spaces.Space, int]
 
 
 def check_learners(learners: Any, team: str, centralized: bool, ray_address: Any = None) -> None:
@@ -89,148 +80,7 @@ def check_learners(learners: Any, team: str, centralized: bool, ray_address: Any
         raise ValueError(f"ray_address must be 'HOST:PORT' (a string), got {ray_address!r}.")
 
 
-# ---------------------------------------------------------------------------------------- the worker side
-class RecordingLogger(Logger):
-    """A worker learner's logger: keeps what ``train()`` records, for the team to file under the agent."""
-
-    def __init__(self) -> None:
-        super().__init__(None, [])
-        self.calls: list[tuple[str, str, Any, Any]] = []
-
-    def record(self, key: str, value: Any, exclude: str | tuple[str, ...] | None = None) -> None:
-        """Keep ``record(key, value, exclude)`` for the team's logger."""
-        self.calls.append(("record", key, value, exclude))
-
-    def record_mean(self, key: str, value: Any, exclude: str | tuple[str, ...] | None = None) -> None:
-        """Keep ``record_mean(key, value, exclude)`` for the team's logger."""
-        self.calls.append(("record_mean", key, value, exclude))
-
-    def dump(self, step: int = 0) -> None:
-        """Nothing: the team's logger dumps."""
-
-    def take(self) -> list[tuple[str, str, Any, Any]]:
-        """The calls since the last ``take``."""
-        calls, self.calls = self.calls, []
-        return calls
-
-
-def _sde_matrices(actor: Any) -> dict[str, Any] | None:
-    """gSDE's exploration matrices (not parameters; SAC's ``train()`` draws new ones), or ``None`` without gSDE."""
-    if not getattr(actor, "use_sde", False):
-        return None
-    dist = actor.action_dist
-    return {k: getattr(dist, k) for k in ("exploration_mat", "exploration_matrices") if hasattr(dist, k)}
-
-
-class LearnerServer:
-    """One agent's learner where it trains (a worker process or a Ray actor): its buffer, its rounds.
-
-    Built empty, then :meth:`start` loads the learner from the team's SB3 zip of it.
-    """
-
-    learner: OffPolicyAlgorithm
-    layout: AgentLayout
-
-    def start(self, agent: str, learner_class: type[OffPolicyAlgorithm], saved: bytes, env_spaces: Spaces | None,
-              layout: AgentLayout, device: str, threads: int) -> int:
-        """Load the learner (an empty buffer) and return this process's id.
-
-        :param saved: the learner's SB3 zip, as ``learner.save`` writes it
-        :param env_spaces: (observation space, action space, number of worlds), ``None`` without an env
-        :param threads: torch threads of this worker
-        """
-        th.set_num_threads(threads)
-        env = None if env_spaces is None else AgentSpaceEnv(*env_spaces, agent)
-        self.learner = learner_class.load(io.BytesIO(saved), env=env, device=device)
-        self.layout = layout
-        self.recorder = RecordingLogger()
-        self.learner.set_logger(self.recorder)
-        return os.getpid()
-
-    def _store(self, rows: Row | None) -> None:
-        """Add the rows of :func:`pack_rows` one by one, as the team's process would have."""
-        if rows is not None:
-            for k in range(len(rows[0])):
-                store_row(self.learner, self.layout, tuple(field[k] for field in rows))
-
-    def train(self, rows: Row | None, acting: dict[str, Any], steps: int, num_timesteps: int,
-              total_timesteps: int) -> dict[str, Any]:
-        """Store ``rows``, run ``steps`` gradient steps in the agent's stream, return what the acting copy needs.
-
-        :param acting: the acting copy's :data:`TEAM_OWNED` counters and its random stream
-        :return: the actor's parameters (and gSDE matrices), the stream, ``_n_updates``, the logged values
-        """
-        self._store(rows)
-        learner = self.learner
-        learner.__dict__.update(acting)
-        learner._update_current_progress_remaining(num_timesteps, total_timesteps)
-        with learner.team_rng:  # type: ignore[attr-defined]
-            learner.train(gradient_steps=steps, batch_size=learner.batch_size)
-        actor = learner.policy.actor  # type: ignore[union-attr]
-        return {"actor": actor.state_dict(), "sde": _sde_matrices(actor), "team_rng": learner.team_rng,  # type: ignore[attr-defined]
-                "n_updates": learner._n_updates, "records": self.recorder.take()}
-
-    def state(self, rows: Row | None) -> bytes:
-        """Store ``rows`` and return the learner's SB3 zip (everything but its buffer)."""
-        self._store(rows)
-        buffer = io.BytesIO()
-        self.learner.save(buffer)
-        return buffer.getvalue()
-
-    def replay_buffer(self, rows: Row | None) -> ReplayBuffer | None:
-        """Store ``rows`` and return the learner's replay buffer."""
-        self._store(rows)
-        return self.learner.replay_buffer
-
-    def set_replay_buffer(self, buffer: ReplayBuffer) -> None:
-        """Use ``buffer`` as the learner's replay buffer (on the learner's device)."""
-        for key, value in vars(buffer).items():
-            if isinstance(value, np.ndarray) and not value.flags.writeable:  # Ray hands arrays over read-only
-                setattr(buffer, key, value.copy())
-        buffer.device = self.learner.device
-        self.learner.replay_buffer = buffer
-
-
-def serve(conn: Any, parent_pid: int, use_prctl: bool) -> None:
-    """A worker process's loop: answer the team's requests to its :class:`LearnerServer` until told to close.
-
-    Each request is ``(method, args)``, each answer ``("ok", value)`` or ``("error", (line, traceback))``,
-    pickled by value (no shared memory). The worker ends with its parent and ignores Ctrl-C, which the
-    parent handles (and then closes the worker). The process exits when the loop ends.
-    """
-    # Imported here: the zoo's package is only needed once a worker runs.
-    from sb3_br.zoo.workers import watch_parent
-
-    watch_parent(parent_pid, use_prctl=use_prctl)
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    server = LearnerServer()
-    while True:
-        try:
-            method, args = pickle.loads(conn.recv_bytes())
-        except (EOFError, OSError):  # the team's end is gone
-            break
-        if method == "close":
-            conn.send_bytes(pickle.dumps(("ok", None)))
-            break
-        try:
-            reply = pickle.dumps(("ok", getattr(server, method)(*args)), protocol=pickle.HIGHEST_PROTOCOL)
-        except Exception as exc:  # any failure of the learner goes back to the team, which raises it
-            reply = pickle.dumps(("error", (f"{type(exc).__name__}: {exc}", traceback.format_exc())))
-        conn.send_bytes(reply)
-    conn.close()
-    # Nothing is left to flush, and the usual way out (interpreter and torch teardown) takes half a second.
-    os._exit(0)
-
-
 # ---------------------------------------------------------------------------------------- the team side
-def pack_rows(rows: list[Row]) -> Row | None:
-    """Rows waiting for a worker as one array per field, (k, B, ...): a thousand rows of small arrays
-    pickle a hundred times slower one by one. ``None`` when no row waits."""
-    if not rows:
-        return None
-    return tuple(np.stack(field) for field in zip(*rows))
-
-
 def apply_state(learner: OffPolicyAlgorithm, saved: bytes) -> None:
     """Make ``learner`` (an acting copy) the learner saved in ``saved``, in place, but for what the team owns.
 
@@ -451,7 +301,8 @@ def _end_process(process: Any, conn: Any) -> None:
 
 
 class ProcessHandle(RemoteHandle):
-    """The learner in a ``spawn`` worker process of this machine (:func:`serve`), reached over a pipe.
+    """The learner in a ``spawn`` worker process of this machine, reached over a pipe
+    (:func:`~sb3_br.common.learner_server.serve` answers there).
 
     Waiting for an answer looks every :data:`POLL_S` seconds whether the worker still lives, so a
     worker that dies is an error naming the agent, never a hang. The worker ends with the team's
@@ -515,102 +366,6 @@ class ProcessHandle(RemoteHandle):
         self._finalizer()
 
 
-_RAY_ACTOR: Any = None
-
-
-def _ray_actor_class(ray: Any) -> Any:
-    """:class:`LearnerServer` as a Ray actor class of one CPU, made once per process."""
-    global _RAY_ACTOR
-    if _RAY_ACTOR is None:
-        _RAY_ACTOR = ray.remote(num_cpus=1, max_restarts=0)(LearnerServer)
-    return _RAY_ACTOR
-
-
-class RayHandle(RemoteHandle):
-    """The learner as a Ray actor (one CPU), on whichever machine of the cluster Ray places it.
-
-    A dead actor (its process or its machine gone) makes Ray's ``get`` raise: an error naming the agent.
-    """
-
-    kind = "ray"
-
-    def __init__(self, agent: str, learner: OffPolicyAlgorithm, layout: AgentLayout, ray: Any) -> None:
-        super().__init__(agent, learner, layout)
-        self._ray = ray
-        self.actor = _ray_actor_class(ray).options(name=None).remote()
-        self.where = "Ray actor"
-        self._ref: Any = None
-
-    def _send(self, method: str, args: tuple[Any, ...]) -> None:
-        self._ref = getattr(self.actor, method).remote(*args)
-
-    def _receive(self, method: str) -> Any:
-        ref, self._ref = self._ref, None
-        exceptions = self._ray.exceptions
-        if method == "start":
-            ready, _ = self._ray.wait([ref], timeout=RAY_START_S)
-            if not ready:
-                raise RuntimeError(f"The learner of agent {self.agent!r} got no CPU of the Ray cluster within "
-                                   f"{RAY_START_S:g} s (each learner is a Ray actor of num_cpus=1).")
-        try:
-            return self._ray.get(ref)
-        except exceptions.RayTaskError as exc:
-            cause = exc.cause if isinstance(exc.cause, BaseException) else exc
-            raise self._failed(method, f"{type(cause).__name__}: {cause}".splitlines()[0]) from None
-        except exceptions.RayError as exc:
-            first = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
-            self._lost = f"died while the team waited for {method}() ({first})"
-            raise RuntimeError(f"The learner of agent {self.agent!r} ({self.where}) {self._lost}") from None
-
-    def close(self) -> None:
-        """End the actor (idempotent)."""
-        if not self._closed:
-            self._closed = True
-            with contextlib.suppress(Exception):  # Ray already shut down or the actor gone: nothing to end
-                self._ray.kill(self.actor, no_restart=True)
-
-
-# ---------------------------------------------------------------------------------------- Ray's connection
-def connect_ray(address: str | None, n_agents: int) -> Any:
-    """The ``ray`` module, connected: to ``address``, to the Ray this process already runs, or to a new
-    local one (quiet, no dashboard, at least one CPU per agent).
-
-    An unreachable address is a one-line ``ValueError`` within seconds (the address is probed first:
-    ``ray.init`` retries for minutes), and so is a cluster with fewer CPUs than the team has agents.
-    """
-    try:
-        import ray
-    except ImportError:
-        raise ValueError("learners='ray' needs Ray, which is not installed: pip install 'sb3-br[ray]'") from None
-    if address is not None:
-        # The grid commands' probe (TCP, then one GCS call): the same check for --ray-address and ray_address.
-        from sb3_br.zoo.ray_backend import probe_address
-        from sb3_br.zoo.utils import ZooError
-
-        try:
-            probe_address(address)
-        except ZooError as exc:
-            raise ValueError(str(exc).replace("--ray-address", "ray_address", 1)) from None
-    quiet = {"log_to_driver": False, "logging_level": logging.ERROR}
-    if ray.is_initialized():
-        current = ray.get_runtime_context().gcs_address
-        if address is not None and current.rpartition(":")[2] != address.rpartition(":")[2]:
-            raise ValueError(f"ray_address {address}: this process is already connected to the Ray cluster at {current}.")
-    elif address is None:
-        ray.init(num_cpus=max(os.cpu_count() or 1, n_agents), include_dashboard=False, **quiet)
-    else:
-        try:
-            ray.init(address=address, **quiet)
-        except Exception as exc:  # a version mismatch, a refused session, ...
-            first = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
-            raise ValueError(f"ray_address {address}: Ray could not connect: {first}") from None
-    cpus = ray.cluster_resources().get("CPU", 0)
-    if cpus < n_agents:
-        raise ValueError(f"learners='ray' places each of the {n_agents} learners on one CPU, but the Ray cluster "
-                         f"has {cpus:g} CPUs.")
-    return ray
-
-
 # ---------------------------------------------------------------------------------------- the team's calls
 def start_handles(
     kind: str,
@@ -631,7 +386,12 @@ def start_handles(
     """
     if kind == "local":
         return {name: LocalHandle(name, learner, layouts[name]) for name, learner in learners.items()}
-    ray = connect_ray(ray_address, len(learners)) if kind == "ray" else None
+    if kind == "ray":
+        from sb3_br.common.remote_ray import RayHandle, connect_ray  # Ray is imported only when asked for
+
+        ray = connect_ray(ray_address, len(learners))
+    else:
+        ray = None
     handles: dict[str, RemoteHandle] = {}
     try:
         for name, learner in learners.items():  # every worker boots at once, then each loads its learner
