@@ -1,6 +1,7 @@
 # Sensitivity of br-TD3-d and MADDPG to one setting at a time: static goals, 3 seeds, everything
 # else at the paper's protocol (zoo entry CooperativeCollectionStatic-v0; budget 1.0 = its
-# 1,000,000 timesteps), 64 worlds per run. The protocol's values: goal radius 0.02, 5 gradient
+# 1,000,000 timesteps), 50 worlds per run (50 x 200-step episodes end together, so a
+# run ends exactly the protocol's 5,000 episodes and 500 evaluations; 64 would end 4,992). The protocol's values: goal radius 0.02, 5 gradient
 # steps per update round, force_scaling 'paper' (Eq. 29 as printed), cost_estimate 'max'
 # (br-TD3 only; 'paper_min' is Eq. 14 as printed), Gaussian exploration noise 0.1.
 #
@@ -12,7 +13,7 @@ description: >-
 report: table
 seeds: [0, 1, 2]
 budget: 1.0
-n_envs: 64
+n_envs: 50
 settings:
   - name: static
     env: CooperativeCollectionStatic-v0
