@@ -8,12 +8,18 @@ YAML entry that ``-conf`` reads as it is.
 Ranges are centred on the paper's protocol (Tables A1 and A3: lr 0.01, tau 0.01, gamma 0.95, batch 1024,
 (64, 64)), since its low update-to-data ratio makes larger steps more useful than in rl-zoo's
 single-agent defaults.
+
+Every sampler takes the trial and, optionally, the config entry it tunes (``hyperparams``): br-TD3's
+and br-SAC's draw ``br_consensus`` (§6.2) only for an entry whose agents form one team.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from typing import Any
+
+# λ of the shared best-response predictions (docs/algorithms.md); 0 keeps the decentralized br-AC.
+BR_CONSENSUS = [0.0, 0.01, 0.1, 1.0]
 
 NET_ARCHS = {"small": [64, 64], "medium": [128, 128], "big": [256, 256]}
 
@@ -50,27 +56,43 @@ def sample_br_params(trial: Any) -> dict[str, Any]:
     return {"br_mode": trial.suggest_categorical("br_mode", ["dyadic", "nature"])}
 
 
-def sample_br_td3_params(trial: Any) -> dict[str, Any]:
+def one_team(hyperparams: Mapping[str, Any]) -> bool:
+    """Whether a config entry's agents form one team (no ``teams``, or one name for all)."""
+    teams = hyperparams.get("teams")
+    return not isinstance(teams, Mapping) or len({str(t) for t in teams.values()}) <= 1
+
+
+def sample_consensus_params(trial: Any, hyperparams: Mapping[str, Any] | None) -> dict[str, Any]:
+    """``br_consensus`` (§6.2) for an entry of one team; nothing without the entry or with several teams
+    (whose opponents have other objectives to predict than agent i's teammates)."""
+    if hyperparams is None or not one_team(hyperparams):
+        return {}
+    return {"br_consensus": trial.suggest_categorical("br_consensus", BR_CONSENSUS)}
+
+
+def sample_br_td3_params(trial: Any, hyperparams: Mapping[str, Any] | None = None) -> dict[str, Any]:
     """Sampler for br-TD3."""
-    return {**sample_off_policy_params(trial), **sample_noise_params(trial), **sample_br_params(trial)}
+    return {**sample_off_policy_params(trial), **sample_noise_params(trial), **sample_br_params(trial),
+            **sample_consensus_params(trial, hyperparams)}
 
 
-def sample_br_sac_params(trial: Any) -> dict[str, Any]:
+def sample_br_sac_params(trial: Any, hyperparams: Mapping[str, Any] | None = None) -> dict[str, Any]:
     """Sampler for br-SAC."""
-    return {**sample_off_policy_params(trial), **sample_entropy_params(trial), **sample_br_params(trial)}
+    return {**sample_off_policy_params(trial), **sample_entropy_params(trial), **sample_br_params(trial),
+            **sample_consensus_params(trial, hyperparams)}
 
 
-def sample_td3_like_params(trial: Any) -> dict[str, Any]:
+def sample_td3_like_params(trial: Any, hyperparams: Mapping[str, Any] | None = None) -> dict[str, Any]:
     """Sampler for MADDPG and ITD3."""
     return {**sample_off_policy_params(trial), **sample_noise_params(trial)}
 
 
-def sample_sac_like_params(trial: Any) -> dict[str, Any]:
+def sample_sac_like_params(trial: Any, hyperparams: Mapping[str, Any] | None = None) -> dict[str, Any]:
     """Sampler for MASAC and ISAC."""
     return {**sample_off_policy_params(trial), **sample_entropy_params(trial)}
 
 
-HYPERPARAMS_SAMPLER: dict[str, Callable[[Any], dict[str, Any]]] = {
+HYPERPARAMS_SAMPLER: dict[str, Callable[..., dict[str, Any]]] = {
     "br_td3": sample_br_td3_params,
     "br_sac": sample_br_sac_params,
     "maddpg": sample_td3_like_params,

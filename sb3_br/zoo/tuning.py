@@ -179,7 +179,7 @@ class Objective:
     def __call__(self, trial: Any) -> float:
         """Train one configuration; pruned trials raise ``optuna.TrialPruned``."""
         optuna = _import_optuna()
-        sampled = HYPERPARAMS_SAMPLER[self.cfg.algo](trial)
+        sampled = HYPERPARAMS_SAMPLER[self.cfg.algo](trial, self.cfg.hyperparams)  # the entry: br_consensus or not
         validate_hyperparams(sampled, self.cfg.algo_class, "sampler")
         trial.set_user_attr("hyperparams", plain(sampled))
         cfg = with_hyperparams(self.cfg, sampled)
