@@ -159,6 +159,9 @@ def test_checkpoints_with_buffers_and_the_logs_of_every_agent(tmp_path):
     # The checkpoint holds the workers' learners as they were then: before the round of step 80.
     checkpoint = BRSAC.load(tmp_path / "team_80_steps.zip")
     assert checkpoint.agents["agent_0"]._n_updates == model.agents["agent_0"]._n_updates - 1
+    # An answer left unread (a wait cut short by Ctrl-C) is read before the next request, not taken for its answer.
+    model._handles["agent_0"].start_round(1, model.num_timesteps, model._total_timesteps)
+    assert model.replay_buffer["agent_0"].pos == 80
     model.close()
     # After close() the team still predicts and saves; training needs its workers and says so.
     model.predict(first_obs(make_env("single")), deterministic=True)

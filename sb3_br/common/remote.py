@@ -28,6 +28,7 @@ back with the result -- and every draw happens in the order it happens in-proces
 
 from __future__ import annotations
 
+import contextlib
 import io
 import multiprocessing
 import os
@@ -213,7 +214,9 @@ class RemoteHandle(LearnerHandle):
     def _send(self, method: str, args: tuple[Any, ...]) -> None: ...
 
     @abstractmethod
-    def _receive(self, method: str) -> Any: ...
+    def _receive(self, method: str) -> tuple[str, Any]:
+        """Wait for the answer to ``method``: ``("ok", value)`` or ``("error", (line, traceback))``;
+        a dead worker raises (and sets ``_lost``)."""
 
     def _submit(self, method: str, *args: Any) -> None:
         if self._lost is not None:
@@ -223,14 +226,26 @@ class RemoteHandle(LearnerHandle):
             raise RuntimeError(f"The learner of agent {self.agent!r} was closed (close()): its worker and replay "
                                "buffer are gone; load the saved team again to go on training.")
         if self._outstanding is not None:
-            raise RuntimeError(f"The learner of agent {self.agent!r} still owes an answer to {self._outstanding!r}.")
+            # A wait that was interrupted (Ctrl-C) left an answer unread: read it, or the next would be off by one.
+            with contextlib.suppress(RuntimeError):
+                self._result()
+            if self._lost is not None:
+                self._submit(method, *args)  # raises: the worker died meanwhile
         self._send(method, args)
         self._outstanding = method
 
     def _result(self) -> Any:
-        method, self._outstanding = self._outstanding, None
+        method = self._outstanding
         assert method is not None, "no request is outstanding"
-        return self._receive(method)
+        try:
+            status, value = self._receive(method)
+        except RuntimeError:  # the worker died: nothing more will come
+            self._outstanding = None
+            raise
+        self._outstanding = None  # only once the answer is read (an interrupted wait leaves it owed)
+        if status == "error":
+            raise self._failed(method, *value)
+        return value
 
     def _call(self, method: str, *args: Any) -> Any:
         self._submit(method, *args)
@@ -342,17 +357,14 @@ class ProcessHandle(RemoteHandle):
         except OSError:  # a broken pipe: the worker is gone
             raise self._died(method) from None
 
-    def _receive(self, method: str) -> Any:
+    def _receive(self, method: str) -> tuple[str, Any]:
         try:
             while not self._conn.poll(POLL_S):
                 if not self._process.is_alive() and not self._conn.poll(0):
                     raise self._died(method)
-            status, value = pickle.loads(self._conn.recv_bytes())
+            return pickle.loads(self._conn.recv_bytes())
         except (EOFError, OSError):
             raise self._died(method) from None
-        if status == "error":
-            raise self._failed(method, *value)
-        return value
 
     def close(self) -> None:
         """Ask the worker to exit, then make sure it did (idempotent)."""

@@ -45,19 +45,18 @@ class RayHandle(RemoteHandle):
     def _send(self, method: str, args: tuple[Any, ...]) -> None:
         self._ref = getattr(self.actor, method).remote(*args)
 
-    def _receive(self, method: str) -> Any:
-        ref, self._ref = self._ref, None
+    def _receive(self, method: str) -> tuple[str, Any]:
         exceptions = self._ray.exceptions
         if method == "start":
-            ready, _ = self._ray.wait([ref], timeout=RAY_START_S)
+            ready, _ = self._ray.wait([self._ref], timeout=RAY_START_S)
             if not ready:
-                raise RuntimeError(f"The learner of agent {self.agent!r} got no CPU of the Ray cluster within "
-                                   f"{RAY_START_S:g} s (each learner is a Ray actor of num_cpus=1).")
+                self._lost = f"got no CPU of the Ray cluster within {RAY_START_S:g} s (one per learner)"
+                raise RuntimeError(f"The learner of agent {self.agent!r} ({self.where}) {self._lost}.")
         try:
-            return self._ray.get(ref)
+            return "ok", self._ray.get(self._ref)
         except exceptions.RayTaskError as exc:
             cause = exc.cause if isinstance(exc.cause, BaseException) else exc
-            raise self._failed(method, f"{type(cause).__name__}: {cause}".splitlines()[0]) from None
+            return "error", (f"{type(cause).__name__}: {cause}".splitlines()[0], None)
         except exceptions.RayError as exc:
             first = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
             self._lost = f"died while the team waited for {method}() ({first})"
