@@ -5,7 +5,10 @@ one team giving today's numbers, decentralized training, and bad input."""
 from __future__ import annotations
 
 import copy
+import pathlib
+import re
 
+import numpy as np
 import pytest
 import torch as th
 from br_helpers import (
@@ -339,3 +342,63 @@ def test_zoo_schema_checks_the_new_keys():
         assert checks["br_consensus"](0.5) is None and checks["br_consensus"](-1) is not None
         assert "agent_teams" not in checks  # the team fills it in
 
+
+
+# --------------------------------------------------------------------------- zoo, study and README
+def test_shipped_zoo_entries_and_competitive_study_plan_with_teams():
+    from sb3_br.zoo.study import StudyOptions, load_study, plan_study
+
+    root = pathlib.Path(__file__).resolve().parents[1]
+    study = load_study(root / "studies" / "competitive.yml")
+    specs = plan_study(study, StudyOptions(config="", out="unused"))
+    assert study.report == "teams" and {s.seed for s in specs} == set(range(5)) and len(specs) == 2 * 5 * 5
+    cfgs = {(s.setting, s.column.label): s.cfg for s in specs}
+    for setting, n_adversaries in (("adversary", 1), ("tag", 3)):
+        teams = cfgs[(setting, "br_td3-d.zero_sum")].hyperparams["teams"]
+        assert sorted(teams.values()).count("adversaries") == n_adversaries
+        assert cfgs[(setting, "br_td3-d.general_sum")].hyperparams["opponents"] == "general_sum"
+        assert cfgs[(setting, "br_td3-d.one_team")].hyperparams["teams"] is None
+        assert "teams" not in cfgs[(setting, "maddpg")].hyperparams
+        same = {cfg.n_timesteps for key, cfg in cfgs.items() if key[0] == setting}
+        assert len(same) == 1  # one budget for every algorithm
+    # The entry builds the team it names: adversaries against good agents, opponents of each other.
+    from sb3_br.zoo.config import make_envs, make_model
+
+    cfg = cfgs[("adversary", "br_td3-d.general_sum")]
+    train_env, _, _ = make_envs(cfg, seed=0)
+    model = make_model(cfg, train_env, seed=0, verbose=0, device="cpu")
+    assert model.agents["adversary_0"].roles.roles == ("general_sum", "general_sum")
+    assert model.agents["agent_0"].roles.roles == ("general_sum", "teammate")
+
+
+def test_teams_report_reads_teams_from_agent_names():
+    from sb3_br.zoo.run_summary import RunSummary
+    from sb3_br.zoo.team_report import interval, team_of, team_returns, teams_table
+
+    assert [team_of(a) for a in ("adversary_0", "agent_12", "good", "red_team_3")] == ["adversary", "agent", "good",
+                                                                                       "red_team"]
+
+    def run(seed: int, returns: tuple[float, ...]) -> RunSummary:
+        return RunSummary(label="v", setting="tag", seed=seed, success_rate=0.0, team_return=0.0, d_ev=0, d_ex=0,
+                          agents=("adversary_0", "adversary_1", "agent_0"), agent_returns=returns, wall_time_s=None,
+                          n_timesteps=1, final_k=5, n_evaluations=5)
+
+    runs = [run(0, (10.0, 20.0, -3.0)), run(1, (30.0, 40.0, -5.0))]
+    assert team_returns(runs[0]) == {"adversary": 15.0, "agent": -3.0}
+    mean, low, high = interval([15.0, 35.0])
+    half = 12.706204736174707 * np.std([15.0, 35.0], ddof=1) / np.sqrt(2)  # t(0.975, 1 dof)
+    assert mean == 25.0 and low == pytest.approx(25.0 - half) and high == pytest.approx(25.0 + half)
+    lines = teams_table(runs, ["tag"], {"v": "br_td3"}, {("tag", "v"): 5})
+    assert "| variant | algorithm | runs | adversary return | agent return |" in lines
+    row = next(line for line in lines if line.startswith("| v |"))
+    assert row.startswith("| v | br_td3 | 2/5 | 25.00 [") and "| −4.00 [" in row
+
+
+def test_readme_competitive_snippet_runs(capsys):
+    readme = pathlib.Path(__file__).resolve().parents[1] / "README.md"
+    section = readme.read_text().split("### Competitive and mixed teams", 1)[1].split("\n### ", 1)[0]
+    blocks = re.findall(r"```python\n(.*?)```", section, flags=re.S)
+    assert len(blocks) == 1
+    exec(compile(blocks[0], "README.md", "exec"), {"__name__": "readme"})
+    out = capsys.readouterr().out
+    assert "('general_sum', 'general_sum', 'general_sum')" in out and "\n3\n" in out

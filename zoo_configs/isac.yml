@@ -131,3 +131,50 @@ SimpleSpread-v3:
   learning_rate: 0.001
   policy_kwargs: "dict(net_arch=[64, 64])"
   ent_coef: auto_0.2
+
+# mpe2's competitive worlds with continuous actions (studies/competitive.yml), the same learner
+# settings as SimpleSpread-v3 but on one world; no success flag. simple_adversary_v3 (N=2): one adversary
+# (adversary_0) against two good agents (agent_0, agent_1) that share a reward; 25-step episodes.
+SimpleAdversary-v3:
+  env_id: "mpe2:simple_adversary_v3"
+  n_timesteps: 25000
+  policy: MlpPolicy
+  # One world: SuperSuit copies an external env only when every agent's observation has one size.
+  n_envs: 1
+  env_kwargs:
+    max_cycles: 25
+  eval_every_episodes: 40
+  eval_episodes: 10
+  learning_starts: 1000
+  batch_size: 128
+  buffer_size: 50000
+  train_freq: 8
+  gradient_steps: 4
+  gamma: 0.95
+  tau: 0.01
+  learning_rate: 0.001
+  policy_kwargs: "dict(net_arch=[64, 64])"
+  ent_coef: auto_0.2
+
+# simple_tag_v3: three adversaries (predators, one shared reward) chase one faster good agent
+# (agent_0) among two obstacles; 25-step episodes.
+SimpleTag-v3:
+  env_id: "mpe2:simple_tag_v3"
+  n_timesteps: 25000
+  policy: MlpPolicy
+  # One world: SuperSuit copies an external env only when every agent's observation has one size.
+  n_envs: 1
+  env_kwargs:
+    max_cycles: 25
+  eval_every_episodes: 40
+  eval_episodes: 10
+  learning_starts: 1000
+  batch_size: 128
+  buffer_size: 50000
+  train_freq: 8
+  gradient_steps: 4
+  gamma: 0.95
+  tau: 0.01
+  learning_rate: 0.001
+  policy_kwargs: "dict(net_arch=[64, 64])"
+  ent_coef: auto_0.2

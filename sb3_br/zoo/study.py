@@ -4,7 +4,8 @@ A study file lists ``settings`` (a zoo env key with optional overrides) and ``va
 of Table 1 -- ``br_td3-d``, ``maddpg``, ... -- with optional overrides that change one thing)::
 
     name: sensitivity           # the report's name; the committed records go to docs/results/{name}
-    report: table               # 'table' (default) or 'benchmark' (rliable IQM, stats.write_benchmark_report)
+    report: table               # 'table' (default), 'benchmark' (rliable IQM, stats.write_benchmark_report)
+                                # or 'teams' (return per team with 95% intervals, zoo/team_report.py)
     seeds: [0, 1, 2]
     budget: 1.0                 # scale factor on each entry's n_timesteps (1.0: the zoo config's)
     n_envs: 64                  # optional: worlds per run for every cell (default: each entry's)
@@ -48,7 +49,7 @@ from sb3_br.zoo.run_summary import RANDOM_FILE, random_team_return, write_random
 from sb3_br.zoo.schema import validate_env_kwargs, validate_hyperparams
 from sb3_br.zoo.utils import ZooError, write_text
 
-REPORTS = ("table", "benchmark")
+REPORTS = ("table", "benchmark", "teams")
 STUDY_KEYS = ("name", "description", "report", "seeds", "budget", "n_envs", "hyperparams", "settings", "variants")
 SETTING_KEYS = ("name", "description", "env", "env_kwargs", "eval_env_kwargs", "hyperparams")
 VARIANT_KEYS = ("name", "description", "algo", "hyperparams", "env_kwargs", "eval_env_kwargs")
@@ -335,6 +336,34 @@ def study_table(study: Study, specs: list[RunSpec], records: dict[int, Record]) 
     return "\n".join(lines)
 
 
+def study_teams_report(study: Study, specs: list[RunSpec], records: dict[int, Record]) -> str:
+    """The ``report: teams`` Markdown: per setting, each variant's final return per team (teams read
+    from the agent names, ``adversary_*`` / ``agent_*``), mean and 95% interval over the recorded seeds."""
+    from sb3_br.zoo.team_report import teams_table
+
+    timesteps = sorted({s.cfg.n_timesteps for s in specs})
+    seeds = sorted({s.seed for s in specs})
+    planned: dict[tuple[str, str], int] = {}
+    for spec in specs:
+        planned[(spec.setting, spec.column.label)] = planned.get((spec.setting, spec.column.label), 0) + 1
+    lines = [f"# Study: {study.name}", ""]
+    if study.description:
+        lines += [study.description, ""]
+    lines += [
+        f"{study.path.name}: {len(study.settings)} setting(s) x {len(study.variants)} variant(s) x seeds {seeds}, "
+        f"{', '.join(map(str, timesteps))} timesteps per run.",
+        "Each cell: a team's final return (the mean over its agents of each agent's mean episode return over the "
+        "last evaluations), mean over the recorded seeds with the Student-t 95% interval of that mean; "
+        "'—': no recorded run.",
+        "",
+        *teams_table([r.summary for r in records.values()], [s.name for s in study.settings],
+                     {v.name: v.column.algo for v in study.variants}, planned),
+        f"![return per team]({study.name}.png)",
+        "",
+    ]
+    return "\n".join(lines)
+
+
 def _has_success_flag(env: Any) -> bool:
     """Whether ``env`` reports ``success`` in its infos (the project's worlds do, mpe2's do not)."""
     from sb3_br.common.vec_env import as_team_env
@@ -386,6 +415,13 @@ def run_study(opts: StudyOptions) -> dict[str, pathlib.Path]:
             written = write_benchmark_report(records_dir, out, runs=runs)
         except ValueError as exc:  # e.g. no run beats the random team yet: the normalized return is undefined
             raise ZooError(f"benchmark report of {study.name!r}: {exc}") from None
+    elif study.report == "teams":
+        from sb3_br.zoo.team_report import team_returns_figure
+
+        table = write_text(out / f"{study.name}.md", study_teams_report(study, specs, records))
+        figure = team_returns_figure([r.summary for r in records.values()], [s.name for s in study.settings],
+                                     [v.name for v in study.variants], out / f"{study.name}.png")
+        written = {"table": table, "figure": figure}
     else:
         from sb3_br.zoo.stats import learning_curves_figure
 
