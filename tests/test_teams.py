@@ -402,3 +402,19 @@ def test_readme_competitive_snippet_runs(capsys):
     exec(compile(blocks[0], "README.md", "exec"), {"__name__": "readme"})
     out = capsys.readouterr().out
     assert "('general_sum', 'general_sum', 'general_sum')" in out and "\n3\n" in out
+
+
+def test_teams_train_the_same_in_worker_processes():
+    """Teams add no exchange between agents: learners='process' gives local's numbers bit for bit."""
+    params = {}
+    for mode in ("local", "process"):
+        model = BRTD3("MlpPolicy", make_env("single"), seed=0, teams={"agent_0": "a", "agent_1": "b"},
+                      opponents="general_sum", learners=mode, **TINY)
+        try:
+            model.learn(60)
+        finally:
+            model.close()
+        params[mode] = {name: parameters_of(model, name) for name in model.agent_names}
+    for name, expected in params["local"].items():
+        assert any(k.startswith("opponent_critic.") for k in expected)
+        assert_same_parameters(expected, params["process"][name])
