@@ -171,6 +171,9 @@ class BRSAC(BRTeam):
     :param cost_estimate: ``"max"`` (default) or ``"paper_min"``
     :param use_native_critic: ablation switch, default on (``docs/algorithms.md``, "Ablations")
     :param use_best_response: ablation switch, default on (``docs/algorithms.md``, "Ablations")
+    :param teams: agent -> team name (§6.1; default: one team, the cooperative br-AC)
+    :param opponents: ``"zero_sum"`` (default) or ``"general_sum"``: what an opponent's best response maximizes
+    :param br_consensus: λ >= 0 of the shared best-response predictions (§6.2; default 0: off)
     Other arguments: see :class:`~sb3_br.common.team.TeamAlgorithm` and SB3's ``SAC``.
     """
 
