@@ -47,12 +47,29 @@ def build(mode: str, n_collect: int, n_envs: int, seed: int) -> TeamAlgorithm:
     return team
 
 
-def gradient_phase(team: TeamAlgorithm, n_rounds: int) -> float:
-    """Seconds for ``n_rounds`` rounds of :data:`ROUND` gradient steps of every agent."""
+def cpu_seconds(team: TeamAlgorithm) -> list[float]:
+    """CPU seconds used so far by the processes that train: this one (``local``) or each worker (Linux's /proc)."""
+    pids = [getattr(handle, "pid", None) for handle in team._handles.values()]
+    if None in pids:
+        return [time.process_time()]
+    ticks = os.sysconf("SC_CLK_TCK")
+    used = []
+    for pid in pids:
+        with open(f"/proc/{pid}/stat") as f:
+            fields = f.read().rsplit(")", 1)[1].split()
+        used.append((int(fields[11]) + int(fields[12])) / ticks)  # utime + stime
+    return used
+
+
+def gradient_phase(team: TeamAlgorithm, n_rounds: int) -> tuple[float, list[float]]:
+    """Wall seconds for ``n_rounds`` rounds of :data:`ROUND` gradient steps of every agent, and the
+    CPU seconds each training process spent on them."""
+    cpu = cpu_seconds(team)
     start = time.perf_counter()
     for _ in range(n_rounds):
         team.train_agents(ROUND)
-    return time.perf_counter() - start
+    wall = time.perf_counter() - start
+    return wall, [after - before for before, after in zip(cpu, cpu_seconds(team))]
 
 
 def main() -> None:
@@ -67,10 +84,14 @@ def main() -> None:
     n_rounds = max(1, round(PROTOCOL_STEPS * args.budget / ROUND))
     teams = {mode: build(mode, args.collect, args.n_envs, seed=0) for mode in ("local", "process")}
     phases: dict[str, list[float]] = {mode: [] for mode in teams}
+    cpus: dict[str, list[list[float]]] = {mode: [] for mode in teams}
     for _ in range(args.repeats):
         for mode, team in teams.items():
-            phases[mode].append(gradient_phase(team, n_rounds))
-            print(f"  {mode:<7} {phases[mode][-1]:6.2f} s", flush=True)
+            wall, cpu = gradient_phase(team, n_rounds)
+            phases[mode].append(wall)
+            cpus[mode].append(cpu)
+            print(f"  {mode:<7} {wall:6.2f} s wall, CPU s per training process: "
+                  f"{' '.join(f'{c:.2f}' for c in cpu)}", flush=True)
     same = all(
         all(th.equal(a, b) for a, b in zip(teams["local"].agents[name].policy.actor.state_dict().values(),
                                            teams["process"].agents[name].policy.actor.state_dict().values()))
@@ -88,6 +109,13 @@ def main() -> None:
     print(f"  local   (one process, agents in turn)      {local:7.2f} s  ({1e3 * local / n_rounds:6.1f} ms per round)")
     print(f"  process (one worker per agent, in parallel) {process:7.2f} s  ({1e3 * process / n_rounds:6.1f} ms per round)")
     print(f"  speed-up local / process: {local / process:.2f}x; actors bit-identical: {same}")
+    # What the phase needs of the machine, whatever else runs on it: with the workers' CPU seconds
+    # on `cores` free cores the phase takes at least max(sum / cores, largest worker).
+    local_cpu = statistics.median(sum(c) for c in cpus["local"])
+    work = [statistics.median(c[i] for c in cpus["process"]) for i in range(n_agents)]
+    bound = max(sum(work) / max(cores or 1, 1), max(work))
+    print(f"  CPU seconds: local {local_cpu:.2f} in one process; process {sum(work):.2f} over {n_agents} workers "
+          f"(largest {max(work):.2f}): on {cores} free cores at best {bound:.2f} s, {local_cpu / bound:.2f}x local's CPU")
 
 
 if __name__ == "__main__":
