@@ -57,7 +57,8 @@ default:
 # One greedy evaluation of 10 episodes on one world every `eval_every_episodes` episodes.
 
 # The easy preset of sb3_br/presets.py (EASY_WORLD, EASY_N_ENVS, EASY_LEARNER): two agents, a fixed
-# goal layout, goal radius 0.15 in a 0.5 arena, 50-step episodes; 20,000 timesteps, 20 evaluations.
+# goal layout, goal radius 0.15 in a 0.5 arena, 50-step episodes; 20,000 timesteps, 20 evaluations;
+# gamma 0.98 and learning rate 3e-3 (the benchmark's other two entries keep 0.95 and 1e-3).
 EasyCollection-v0:
   env_id: CooperativeCollection-v0
   n_timesteps: 20000
@@ -77,9 +78,9 @@ EasyCollection-v0:
   buffer_size: 50000
   train_freq: 8
   gradient_steps: 4
-  gamma: 0.95
+  gamma: 0.98
   tau: 0.01
-  learning_rate: 0.001
+  learning_rate: 0.003
   policy_kwargs: "dict(net_arch=[64, 64])"
   ent_coef: auto_0.2
 
