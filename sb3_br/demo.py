@@ -63,7 +63,8 @@ def plot_curve(evaluations: Path, random_team: TeamEvaluation, path: Path) -> Pa
 def main(argv: Sequence[str] | None = None) -> dict[str, TeamEvaluation]:
     """Train, evaluate against a random team, plot, save a GIF and the model."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--timesteps", type=int, default=20_000, help="training transitions (all worlds)")
+    # 24,000 rather than 20,000: seeds 1 and 2 still climb there (75-85% greedy success at 19,200, 100% at 24,000).
+    parser.add_argument("--timesteps", type=int, default=24_000, help="training transitions (all worlds)")
     parser.add_argument("--n-envs", type=int, default=EASY_N_ENVS, help="worlds stepped together")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--eval-episodes", type=int, default=20)
