@@ -63,15 +63,9 @@ class BRSACLearner(BRLearnerMixin, SAC):
         # 3. Next own action sampled from the current policy; the others' from π_br† (without a
         # best response: the stored a_-i, docs/algorithms.md "Ablations").
         next_own, next_log_prob = self.actor.action_log_prob(next_obs)
-        if self.br_target is not None:
-            next_others = self.br_target(next_obs, next_own)
-        else:
-            next_others = policy.others_action(data.actions)
+        next_others = self.next_others(data, next_own)
         # 4. Native target, Eq. 15: max of the twins (pessimistic for a cost), no entropy term.
-        y_nat = None
-        if self.native_critic_target is not None:
-            next_cost = th.cat(self.native_critic_target(next_obs, next_own), dim=1).max(dim=1, keepdim=True)[0]
-            y_nat = cost + not_done * self.gamma * next_cost
+        y_nat = self.native_target(cost, data, next_own)
         # 5. Task target, Eq. 16, with the entropy term (br-SAC only).
         next_joint = policy.joint_action(next_own, next_others)
         next_q = th.cat(self.critic_target(next_obs, next_joint), dim=1)

@@ -50,15 +50,9 @@ class BRTD3Learner(BRLearnerMixin, TD3):
         noise = th.randn_like(policy.own_action(data.actions)) * self.target_policy_noise
         noise = noise.clamp(-self.target_noise_clip, self.target_noise_clip)
         next_own = (self.actor_target(next_obs) + noise).clamp(-1, 1)
-        if self.br_target is not None:
-            next_others = self.br_target(next_obs, next_own)
-        else:
-            next_others = policy.others_action(data.actions)
+        next_others = self.next_others(data, next_own)
         # 4. Native target, Eq. 15: a cost is minimized, so the pessimistic twin is the max.
-        y_nat = None
-        if self.native_critic_target is not None:
-            next_cost = th.cat(self.native_critic_target(next_obs, next_own), dim=1).max(dim=1, keepdim=True)[0]
-            y_nat = cost + not_done * self.gamma * next_cost
+        y_nat = self.native_target(cost, data, next_own)
         # 5. Task target, Eq. 16: min of the twins on the anticipated joint action.
         next_joint = policy.joint_action(next_own, next_others)
         next_q = th.cat(self.critic_target(next_obs, next_joint), dim=1)

@@ -179,6 +179,21 @@ class BRLearnerMixin:
         self.opponent_critic_target = self.policy.opponent_critic_target
 
     # ------------------------------------------------------------------ teams (§6.1) and shared predictions (§6.2)
+    def next_others(self, data: ReplayBufferSamples, next_own: th.Tensor) -> th.Tensor:
+        """Step 3's ``a_-i'``: ``π_br†(s_i', a_i')``, or without a best response the stored ``a_-i``
+        (agent i stores no next actions of the others; docs/algorithms.md "Ablations")."""
+        if self.br_target is not None:  # type: ignore[attr-defined]
+            return self.br_target(data.next_observations, next_own)  # type: ignore[attr-defined]
+        return self.policy.others_action(data.actions)  # type: ignore[attr-defined]
+
+    def native_target(self, cost: th.Tensor, data: ReplayBufferSamples, next_own: th.Tensor) -> th.Tensor | None:
+        """Eq. 15: ``ĉ_i + γ(1-d) max_k Q_nat,k†(s_i', a_i')`` (a cost is minimized, so the
+        pessimistic twin is the max; no entropy term); ``None`` without a native critic."""
+        if self.native_critic_target is None:  # type: ignore[attr-defined]
+            return None
+        next_cost = th.cat(self.native_critic_target(data.next_observations, next_own), dim=1)  # type: ignore[attr-defined]
+        return cost + (1 - data.dones) * self.gamma * next_cost.max(dim=1, keepdim=True)[0]  # type: ignore[attr-defined]
+
     def agent_cost(self, rewards: th.Tensor) -> th.Tensor:
         """Step 2, Eq. 14 (``GetCost``): the mean over agent i's own team (every agent with one team)."""
         return cost_estimate(rewards, self.layout.agent_index, self.cost_estimate, self.roles.cost_team)
