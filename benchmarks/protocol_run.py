@@ -30,6 +30,7 @@ from typing import Any
 import torch as th
 
 from sb3_br.common.callbacks import TeamEvalCallback
+from sb3_br.common.centralized.learner import CentralizedTeam
 from sb3_br.common.team import TeamAlgorithm
 from sb3_br.zoo.config import load_run_config
 from sb3_br.zoo.exp_manager import ExperimentManager, TrainOptions
@@ -49,14 +50,19 @@ class Split:
 @contextlib.contextmanager
 def timed(split: Split) -> Iterator[None]:
     """Wrap the team's training rounds and the callback's evaluations with timers (restored after)."""
-    train, evaluate = TeamAlgorithm.train_agents, TeamEvalCallback._evaluate_due
+    # The centralized teams override train_agents: time each class's own method.
+    trains = {cls: cls.train_agents for cls in (TeamAlgorithm, CentralizedTeam)}
+    evaluate = TeamEvalCallback._evaluate_due
 
-    def timed_train(self: TeamAlgorithm, *args: Any, **kwargs: Any) -> Any:
-        start = time.perf_counter()
-        try:
-            return train(self, *args, **kwargs)
-        finally:
-            split.gradient += time.perf_counter() - start
+    def timing(train: Any) -> Any:
+        def timed_train(self: TeamAlgorithm, *args: Any, **kwargs: Any) -> Any:
+            start = time.perf_counter()
+            try:
+                return train(self, *args, **kwargs)
+            finally:
+                split.gradient += time.perf_counter() - start
+
+        return timed_train
 
     def timed_evaluate(self: TeamEvalCallback, *args: Any, **kwargs: Any) -> Any:
         start = time.perf_counter()
@@ -65,12 +71,14 @@ def timed(split: Split) -> Iterator[None]:
         finally:
             split.evaluation += time.perf_counter() - start
 
-    TeamAlgorithm.train_agents = timed_train  # type: ignore[method-assign]
+    for cls, train in trains.items():
+        cls.train_agents = timing(train)  # type: ignore[method-assign]
     TeamEvalCallback._evaluate_due = timed_evaluate  # type: ignore[method-assign]
     try:
         yield
     finally:
-        TeamAlgorithm.train_agents = train  # type: ignore[method-assign]
+        for cls, train in trains.items():
+            cls.train_agents = train  # type: ignore[method-assign]
         TeamEvalCallback._evaluate_due = evaluate  # type: ignore[method-assign]
 
 
