@@ -4,7 +4,10 @@ from __future__ import annotations
 
 import pathlib
 
+import pytest
+
 from sb3_br.zoo.reproduce import ReproduceOptions, reproduce
+from sb3_br.zoo.study import StudyOptions, load_study, run_study
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 RECORDS = ROOT / "docs" / "results" / "table1"
@@ -18,3 +21,27 @@ def test_table1_md_is_regenerated_from_the_committed_records(tmp_path):
     table, figure = reproduce(opts)
     assert figure.is_file()
     assert table.read_text() == (ROOT / "docs" / "table1.md").read_text()
+
+
+STUDIES = sorted((ROOT / "studies").glob("*.yml"))
+
+
+@pytest.mark.parametrize("config", STUDIES, ids=lambda p: p.stem)
+def test_study_reports_are_regenerated_from_the_committed_records(config, tmp_path):
+    """Each study's committed report (`docs/{name}/`: its Markdown) must be exactly what
+    `sb3-br study --config studies/{name}.yml --records docs/results/{name} -f docs/{name} --report-only`
+    writes from the committed records; a study with no committed record has no committed report."""
+    name = load_study(config).name
+    records, committed = ROOT / "docs" / "results" / name, ROOT / "docs" / name
+    recorded = sorted(records.rglob("seed_*.json")) if records.is_dir() else []
+    if not recorded:
+        assert not committed.exists(), f"{committed} is committed but {records} holds no record to make it from"
+        return
+    written = run_study(StudyOptions(config=str(config), out=str(tmp_path), records=str(records), report_only=True))
+    markdown = [p for p in written.values() if p.suffix == ".md"]
+    assert markdown
+    for path in markdown:
+        assert (committed / path.name).is_file(), f"{committed / path.name} is not committed"
+        assert path.read_text() == (committed / path.name).read_text(), f"{committed / path.name} is stale"
+    for path in written.values():
+        assert (committed / path.name).is_file(), f"{committed / path.name} is not committed"
