@@ -392,6 +392,10 @@ def test_teams_report_reads_teams_from_agent_names():
     assert "| variant | algorithm | runs | adversary return | agent return |" in lines
     row = next(line for line in lines if line.startswith("| v |"))
     assert row.startswith("| v | br_td3 | 2/5 | 25.00 [") and "| −4.00 [" in row
+    # The random team's reference row: each team's mean over its agents, one value, no interval.
+    random = {"tag": {"adversary_0": 1.0, "adversary_1": 2.0, "agent_0": -7.0}}
+    lines = teams_table(runs, ["tag"], {"v": "br_td3"}, {("tag", "v"): 5}, random)
+    assert lines[lines.index(row) + 1] == "| random team | random | — | 1.50 | −7.00 |"
 
 
 def test_readme_competitive_snippet_runs(capsys):

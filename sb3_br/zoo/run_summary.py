@@ -225,24 +225,33 @@ def load_summaries(results: str | os.PathLike) -> dict[pathlib.Path, RunSummary]
     return found
 
 
-def random_team_return(env: Any, n_episodes: int = 100, seed: int = 0) -> float:
-    """The random team's mean team episode return (mean over agents, then episodes) in ``env``."""
+def random_team_evaluation(env: Any, n_episodes: int = 100, seed: int = 0) -> Any:
+    """The random team's :class:`~sb3_br.common.evaluation.TeamEvaluation` over ``n_episodes`` in ``env``."""
     from sb3_br.common.evaluation import RandomTeam, evaluate_team
 
-    return evaluate_team(RandomTeam(env, seed=seed), env, n_episodes, seed=seed).mean_reward
+    return evaluate_team(RandomTeam(env, seed=seed), env, n_episodes, seed=seed)
+
+
+def random_team_return(env: Any, n_episodes: int = 100, seed: int = 0) -> float:
+    """The random team's mean team episode return (mean over agents, then episodes) in ``env``."""
+    return random_team_evaluation(env, n_episodes, seed).mean_reward
 
 
 def write_random_baseline(results: str | os.PathLike, setting: str, team_return: float, n_episodes: int,
                           seed: int, success_flag: bool = True,
-                          settings: Mapping[str, Any] | None = None) -> pathlib.Path:
+                          settings: Mapping[str, Any] | None = None,
+                          agent_returns: Mapping[str, float] | None = None) -> pathlib.Path:
     """Store a setting's random-team return as ``{results}/{setting}/random.json``.
 
     :param success_flag: whether the setting's env reports success at all (mpe2's ``simple_spread``
         does not: its success rate is then no score, :func:`settings_without_success`)
     :param settings: the env settings it was measured in, stored under ``settings``
+    :param agent_returns: agent -> its mean episode return (the per-team reports' random row)
     """
     record: dict[str, Any] = {"setting": setting, "team_return": float(team_return), "n_episodes": int(n_episodes),
                               "seed": int(seed)}
+    if agent_returns is not None:
+        record["agent_returns"] = {str(a): float(v) for a, v in agent_returns.items()}
     if not success_flag:
         record["success_flag"] = False
     if settings is not None:
@@ -259,6 +268,16 @@ def load_random_baselines(results: str | os.PathLike) -> dict[str, float]:
             raise ValueError(f"{path}: missing key 'team_return'")
         baselines[record.get("setting", path.parent.name)] = float(record["team_return"])
     return baselines
+
+
+def load_random_agent_returns(results: str | os.PathLike) -> dict[str, dict[str, float]]:
+    """Setting -> agent -> the random team's mean episode return, from the ``random.json`` files that store it."""
+    found = {}
+    for path in sorted(pathlib.Path(results).glob(f"*/{RANDOM_FILE}")):
+        record = json.loads(path.read_text())
+        if "agent_returns" in record:
+            found[record.get("setting", path.parent.name)] = {a: float(v) for a, v in record["agent_returns"].items()}
+    return found
 
 
 def settings_without_success(results: str | os.PathLike) -> set[str]:

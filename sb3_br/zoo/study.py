@@ -36,6 +36,7 @@ import json
 import math
 import pathlib
 import re
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -45,7 +46,12 @@ from sb3_br.algos import ALGOS
 from sb3_br.zoo.config import RunConfig, load_run_config, make_envs, read_yaml
 from sb3_br.zoo.exp_manager import EVAL_SEED_OFFSET
 from sb3_br.zoo.reproduce import Column, Record, RunSpec, require_evaluations, resolve_column, run_grid
-from sb3_br.zoo.run_summary import RANDOM_FILE, random_team_return, write_random_baseline
+from sb3_br.zoo.run_summary import (
+    RANDOM_FILE,
+    load_random_agent_returns,
+    random_team_evaluation,
+    write_random_baseline,
+)
 from sb3_br.zoo.schema import validate_env_kwargs, validate_hyperparams
 from sb3_br.zoo.utils import ZooError, write_text
 
@@ -336,9 +342,11 @@ def study_table(study: Study, specs: list[RunSpec], records: dict[int, Record]) 
     return "\n".join(lines)
 
 
-def study_teams_report(study: Study, specs: list[RunSpec], records: dict[int, Record]) -> str:
+def study_teams_report(study: Study, specs: list[RunSpec], records: dict[int, Record],
+                       random: Mapping[str, Mapping[str, float]] | None = None) -> str:
     """The ``report: teams`` Markdown: per setting, each variant's final return per team (teams read
-    from the agent names, ``adversary_*`` / ``agent_*``), mean and 95% interval over the recorded seeds."""
+    from the agent names, ``adversary_*`` / ``agent_*``), mean and 95% interval over the recorded seeds;
+    ``random``: setting -> agent -> the random team's return (a reference row)."""
     from sb3_br.zoo.team_report import teams_table
 
     timesteps = sorted({s.cfg.n_timesteps for s in specs})
@@ -354,10 +362,11 @@ def study_teams_report(study: Study, specs: list[RunSpec], records: dict[int, Re
         f"{', '.join(map(str, timesteps))} timesteps per run.",
         "Each cell: a team's final return (the mean over its agents of each agent's mean episode return over the "
         "last evaluations), mean over the recorded seeds with the Student-t 95% interval of that mean; "
-        "'—': no recorded run.",
+        "'—': no recorded run. The random team's row: uniform random actions, "
+        f"{RANDOM_EPISODES} evaluation episodes, one value.",
         "",
         *teams_table([r.summary for r in records.values()], [s.name for s in study.settings],
-                     {v.name: v.column.algo for v in study.variants}, planned),
+                     {v.name: v.column.algo for v in study.variants}, planned, random),
         f"![return per team]({study.name}.png)",
         "",
     ]
@@ -385,14 +394,17 @@ def random_baselines(study: Study, specs: list[RunSpec], records: pathlib.Path) 
         settings = json.loads(json.dumps({"env_key": cfg.env_key, "env_id": cfg.env_id, "eval": resolved["eval"]}))
         path = records / setting.name / RANDOM_FILE
         if path.is_file():
-            stored = json.loads(path.read_text()).get("settings")
-            if stored != settings:
+            stored = json.loads(path.read_text())
+            if stored.get("settings") != settings:
                 raise ZooError(f"{path} was measured in other env settings than this study's setting {setting.name!r}; "
                                "use another --records folder or delete it")
-            continue
-        value = random_team_return(eval_env, RANDOM_EPISODES, seed=EVAL_SEED_OFFSET)
+            if "agent_returns" in stored:
+                continue
+        evaluation = random_team_evaluation(eval_env, RANDOM_EPISODES, seed=EVAL_SEED_OFFSET)
+        value = evaluation.mean_reward
+        agent_returns = dict(zip(evaluation.agents, evaluation.episode_rewards.mean(axis=0).tolist()))
         write_random_baseline(records, setting.name, value, RANDOM_EPISODES, EVAL_SEED_OFFSET,
-                              success_flag=_has_success_flag(eval_env), settings=settings)
+                              success_flag=_has_success_flag(eval_env), settings=settings, agent_returns=agent_returns)
         print(f"study: random team in {setting.name}: mean team return {value:.3f} ({RANDOM_EPISODES} episodes)")
 
 
@@ -418,9 +430,11 @@ def run_study(opts: StudyOptions) -> dict[str, pathlib.Path]:
     elif study.report == "teams":
         from sb3_br.zoo.team_report import team_returns_figure
 
-        table = write_text(out / f"{study.name}.md", study_teams_report(study, specs, records))
+        random_baselines(study, specs, records_dir)
+        random = load_random_agent_returns(records_dir)
+        table = write_text(out / f"{study.name}.md", study_teams_report(study, specs, records, random))
         figure = team_returns_figure([r.summary for r in records.values()], [s.name for s in study.settings],
-                                     [v.name for v in study.variants], out / f"{study.name}.png")
+                                     [v.name for v in study.variants], out / f"{study.name}.png", random)
         written = {"table": table, "figure": figure}
     else:
         from sb3_br.zoo.stats import learning_curves_figure

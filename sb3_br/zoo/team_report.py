@@ -65,13 +65,24 @@ def team_cells(runs: Sequence[RunSummary], settings: Sequence[str], variants: Se
     return cells
 
 
+def random_team_returns(agent_returns: Mapping[str, float]) -> dict[str, float]:
+    """Team -> the mean of its agents' returns, from agent -> return (the random team's, say)."""
+    by_team: dict[str, list[float]] = {}
+    for agent, value in agent_returns.items():
+        by_team.setdefault(team_of(agent), []).append(float(value))
+    return {team: float(np.mean(values)) for team, values in by_team.items()}
+
+
 def teams_table(runs: Sequence[RunSummary], settings: Sequence[str], variants: Mapping[str, str],
-                planned: Mapping[tuple[str, str], int]) -> list[str]:
+                planned: Mapping[tuple[str, str], int],
+                random: Mapping[str, Mapping[str, float]] | None = None) -> list[str]:
     """Markdown lines: per setting a table of each variant's return per team, ``mean [95% interval]``.
 
     :param variants: variant name -> its algorithm
     :param planned: (setting, variant) -> number of planned runs
+    :param random: setting -> agent -> the random team's return: a last row ``random team``
     """
+    random = random or {}
     cells = team_cells(runs, settings, list(variants))
     lines = []
     for setting in settings:
@@ -88,13 +99,20 @@ def teams_table(runs: Sequence[RunSummary], settings: Sequence[str], variants: M
             row = [variant, algo, f"{runs_done}/{planned.get((setting, variant), 0)}",
                    *(_cell(per_team.get(t, [])) for t in teams)]
             lines.append("| " + " | ".join(row) + " |")
+        if setting in random:
+            per_team = random_team_returns(random[setting])
+            lines.append("| random team | random | — | "
+                         + " | ".join(_cell([per_team[t]]) if t in per_team else "—" for t in teams) + " |")
         lines.append("")
     return lines
 
 
 def team_returns_figure(runs: Sequence[RunSummary], settings: Sequence[str], variants: Sequence[str],
-                        path: str | os.PathLike) -> pathlib.Path:
-    """One panel per setting: per variant a bar per team (mean final return) with its 95% interval."""
+                        path: str | os.PathLike,
+                        random: Mapping[str, Mapping[str, float]] | None = None) -> pathlib.Path:
+    """One panel per setting: per variant a bar per team (mean final return) with its 95% interval;
+    ``random`` (setting -> agent -> return): the random team's return per team as a dashed line."""
+    random = random or {}
     cells = team_cells(runs, settings, variants)
     fig, axes = plt.subplots(1, max(len(settings), 1), figsize=(1.2 * len(variants) + 3.5, 4.2) if len(settings) == 1
                              else (6.0 * len(settings), 4.2), squeeze=False)
@@ -107,7 +125,11 @@ def team_returns_figure(runs: Sequence[RunSummary], settings: Sequence[str], var
                      for v in variants]
             means = np.array([s[0] for s in stats])
             errors = np.abs(np.array([[s[0] - s[1] for s in stats], [s[2] - s[0] for s in stats]]))
-            ax.bar(x + (k - (len(teams) - 1) / 2) * width, means, width, yerr=errors, capsize=3, label=team)
+            bars = ax.bar(x + (k - (len(teams) - 1) / 2) * width, means, width, yerr=errors, capsize=3, label=team)
+            random_team = random_team_returns(random.get(setting, {}))
+            if team in random_team:
+                ax.axhline(random_team[team], color=bars.patches[0].get_facecolor(), linestyle="--", linewidth=1.0,
+                           label=f"{team}, random team")
         ax.set_xticks(x, variants, rotation=30, ha="right")
         ax.set_title(setting)
         ax.set_ylabel("final return per team")
