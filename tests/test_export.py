@@ -303,6 +303,18 @@ def test_cli_export_bad_input_is_one_line(trained_run: pathlib.Path, capsys, mon
     assert len(err.strip().splitlines()) == 1 and message in err, err
 
 
+def test_cli_export_of_a_damaged_model_file_is_one_line(trained_run: pathlib.Path, capsys, monkeypatch, tmp_path):
+    # A copy of the run whose final model is not a zip at all: the load's ValueError is one line, exit 2.
+    import shutil
+
+    shutil.copytree(trained_run / "logs", tmp_path / "logs")
+    (tmp_path / "logs" / "br_td3" / f"{ENV_KEY}_1" / f"{ENV_KEY}.zip").write_bytes(b"not a zip")
+    monkeypatch.chdir(tmp_path)
+    code, _, err = call_main(["export", "--algo", "br_td3", "--env", ENV_KEY, "-f", "logs"], capsys)
+    assert code == 2
+    assert len(err.strip().splitlines()) == 1 and f"{ENV_KEY}.zip" in err, err
+
+
 def test_every_export_flag_has_help(capsys):
     parser = build_parser()
     sub = next(a for a in parser._actions if hasattr(a, "choices") and isinstance(a.choices, dict))

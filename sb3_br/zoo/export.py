@@ -47,7 +47,10 @@ def export_run(opts: ExportOptions) -> dict[str, pathlib.Path]:
     algo_cls = check_algo(opts.algo)
     run = find_run(opts.log_folder, opts.algo, opts.env, opts.exp_id)
     path = model_path(run, opts.env, opts.load_best, opts.load_checkpoint)
-    model = algo_cls.load(path, device=opts.device)
+    try:
+        model = algo_cls.load(path, device=opts.device)
+    except ValueError as exc:  # not a team file, a damaged one, another algorithm's: one line, exit 2, as enjoy
+        raise ZooError(str(exc)) from None
     try:
         paths = export_team(model, opts.output, opset=opts.opset)
     except ValueError as exc:
