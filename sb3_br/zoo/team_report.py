@@ -134,10 +134,15 @@ def team_returns_figure(runs: Sequence[RunSummary], settings: Sequence[str], var
         ax.set_title(setting)
         ax.set_ylabel("final return per team")
         ax.axhline(0.0, color="black", linewidth=0.6)
-        if teams:
-            ax.legend(fontsize="small")
-        else:
+        if not teams:
             ax.text(0.5, 0.5, "no recorded run", ha="center", va="center", transform=ax.transAxes)
+    # One legend under the panels: inside a panel it hides the bars of some variant.
+    legend: dict[str, object] = {}
+    for ax in axes[0]:
+        for handle, label in zip(*ax.get_legend_handles_labels()):
+            legend.setdefault(label, handle)
     fig.suptitle(f"Mean final return per team, {int(LEVEL * 100)}% intervals over seeds")
-    fig.tight_layout()
+    if legend:
+        fig.legend(list(legend.values()), list(legend), loc="lower center", ncol=min(len(legend), 4), fontsize="small")
+    fig.tight_layout(rect=(0.0, 0.1 if legend else 0.0, 1.0, 1.0))
     return save_figure(fig, path)
