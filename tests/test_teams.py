@@ -5,6 +5,7 @@ one team giving today's numbers, decentralized training, and bad input."""
 from __future__ import annotations
 
 import copy
+import dataclasses
 import pathlib
 import re
 
@@ -393,9 +394,18 @@ def test_teams_report_reads_teams_from_agent_names():
     row = next(line for line in lines if line.startswith("| v |"))
     assert row.startswith("| v | br_td3 | 2/5 | 25.00 [") and "| −4.00 [" in row
     # The random team's reference row: each team's mean over its agents, one value, no interval.
-    random = {"tag": {"adversary_0": 1.0, "adversary_1": 2.0, "agent_0": -7.0}}
+    random = {"tag": {"agent_returns": {"adversary_0": 1.0, "adversary_1": 2.0, "agent_0": -7.0},
+                      "success_rate": 0.0, "success_flag": False}}
     lines = teams_table(runs, ["tag"], {"v": "br_td3"}, {("tag", "v"): 5}, random)
     assert lines[lines.index(row) + 1] == "| random team | random | — | 1.50 | −7.00 |"
+    # A world that reports success gets a success column: the runs' final success rates, the random team's.
+    random["tag"]["success_flag"], random["tag"]["success_rate"] = True, 0.25
+    runs = [dataclasses.replace(r, success_rate=rate) for r, rate in zip(runs, (0.5, 0.7))]
+    lines = teams_table(runs, ["tag"], {"v": "br_td3"}, {("tag", "v"): 5}, random)
+    assert "| variant | algorithm | runs | adversary return | agent return | success |" in lines
+    row = next(line for line in lines if line.startswith("| v |"))
+    assert row.startswith("| v | br_td3 | 2/5 | 25.00 [") and "| −4.00 [" in row and "| 0.60 [" in row
+    assert "| random team | random | — | 1.50 | −7.00 | 0.25 |" in lines
 
 
 def test_readme_competitive_snippet_runs(capsys):

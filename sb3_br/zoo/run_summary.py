@@ -240,18 +240,22 @@ def random_team_return(env: Any, n_episodes: int = 100, seed: int = 0) -> float:
 def write_random_baseline(results: str | os.PathLike, setting: str, team_return: float, n_episodes: int,
                           seed: int, success_flag: bool = True,
                           settings: Mapping[str, Any] | None = None,
-                          agent_returns: Mapping[str, float] | None = None) -> pathlib.Path:
+                          agent_returns: Mapping[str, float] | None = None,
+                          success_rate: float | None = None) -> pathlib.Path:
     """Store a setting's random-team return as ``{results}/{setting}/random.json``.
 
     :param success_flag: whether the setting's env reports success at all (mpe2's ``simple_spread``
         does not: its success rate is then no score, :func:`settings_without_success`)
     :param settings: the env settings it was measured in, stored under ``settings``
     :param agent_returns: agent -> its mean episode return (the per-team reports' random row)
+    :param success_rate: the random team's success rate (where the env reports success)
     """
     record: dict[str, Any] = {"setting": setting, "team_return": float(team_return), "n_episodes": int(n_episodes),
                               "seed": int(seed)}
     if agent_returns is not None:
         record["agent_returns"] = {str(a): float(v) for a, v in agent_returns.items()}
+    if success_rate is not None:
+        record["success_rate"] = float(success_rate)
     if not success_flag:
         record["success_flag"] = False
     if settings is not None:
@@ -270,13 +274,12 @@ def load_random_baselines(results: str | os.PathLike) -> dict[str, float]:
     return baselines
 
 
-def load_random_agent_returns(results: str | os.PathLike) -> dict[str, dict[str, float]]:
-    """Setting -> agent -> the random team's mean episode return, from the ``random.json`` files that store it."""
+def load_random_records(results: str | os.PathLike) -> dict[str, dict[str, Any]]:
+    """Setting -> its ``random.json`` (the random team's returns, per agent where stored, and success rate)."""
     found = {}
     for path in sorted(pathlib.Path(results).glob(f"*/{RANDOM_FILE}")):
         record = json.loads(path.read_text())
-        if "agent_returns" in record:
-            found[record.get("setting", path.parent.name)] = {a: float(v) for a, v in record["agent_returns"].items()}
+        found[record.get("setting", path.parent.name)] = record
     return found
 
 

@@ -48,7 +48,7 @@ from sb3_br.zoo.exp_manager import EVAL_SEED_OFFSET
 from sb3_br.zoo.reproduce import Column, Record, RunSpec, require_evaluations, resolve_column, run_grid
 from sb3_br.zoo.run_summary import (
     RANDOM_FILE,
-    load_random_agent_returns,
+    load_random_records,
     random_team_evaluation,
     write_random_baseline,
 )
@@ -343,10 +343,11 @@ def study_table(study: Study, specs: list[RunSpec], records: dict[int, Record]) 
 
 
 def study_teams_report(study: Study, specs: list[RunSpec], records: dict[int, Record],
-                       random: Mapping[str, Mapping[str, float]] | None = None) -> str:
+                       random: Mapping[str, Mapping[str, Any]] | None = None) -> str:
     """The ``report: teams`` Markdown: per setting, each variant's final return per team (teams read
-    from the agent names, ``adversary_*`` / ``agent_*``), mean and 95% interval over the recorded seeds;
-    ``random``: setting -> agent -> the random team's return (a reference row)."""
+    from the agent names, ``adversary_*`` / ``agent_*``), mean and 95% interval over the recorded seeds,
+    and the final success rate where the env reports success; ``random``: setting -> its ``random.json``
+    (the random team's reference row)."""
     from sb3_br.zoo.team_report import teams_table
 
     timesteps = sorted({s.cfg.n_timesteps for s in specs})
@@ -362,8 +363,8 @@ def study_teams_report(study: Study, specs: list[RunSpec], records: dict[int, Re
         f"{', '.join(map(str, timesteps))} timesteps per run.",
         "Each cell: a team's final return (the mean over its agents of each agent's mean episode return over the "
         "last evaluations), mean over the recorded seeds with the Student-t 95% interval of that mean; "
-        "'—': no recorded run. The random team's row: uniform random actions, "
-        f"{RANDOM_EPISODES} evaluation episodes, one value.",
+        "'—': no recorded run. success (worlds that report it): the final greedy success rate, likewise. "
+        f"The random team's row: uniform random actions, {RANDOM_EPISODES} evaluation episodes, one value.",
         "",
         *teams_table([r.summary for r in records.values()], [s.name for s in study.settings],
                      {v.name: v.column.algo for v in study.variants}, planned, random),
@@ -398,13 +399,14 @@ def random_baselines(study: Study, specs: list[RunSpec], records: pathlib.Path) 
             if stored.get("settings") != settings:
                 raise ZooError(f"{path} was measured in other env settings than this study's setting {setting.name!r}; "
                                "use another --records folder or delete it")
-            if "agent_returns" in stored:
+            if "agent_returns" in stored and "success_rate" in stored:
                 continue
         evaluation = random_team_evaluation(eval_env, RANDOM_EPISODES, seed=EVAL_SEED_OFFSET)
         value = evaluation.mean_reward
         agent_returns = dict(zip(evaluation.agents, evaluation.episode_rewards.mean(axis=0).tolist()))
         write_random_baseline(records, setting.name, value, RANDOM_EPISODES, EVAL_SEED_OFFSET,
-                              success_flag=_has_success_flag(eval_env), settings=settings, agent_returns=agent_returns)
+                              success_flag=_has_success_flag(eval_env), settings=settings, agent_returns=agent_returns,
+                              success_rate=evaluation.success_rate)
         print(f"study: random team in {setting.name}: mean team return {value:.3f} ({RANDOM_EPISODES} episodes)")
 
 
@@ -431,10 +433,11 @@ def run_study(opts: StudyOptions) -> dict[str, pathlib.Path]:
         from sb3_br.zoo.team_report import team_returns_figure
 
         random_baselines(study, specs, records_dir)
-        random = load_random_agent_returns(records_dir)
+        random = load_random_records(records_dir)
         table = write_text(out / f"{study.name}.md", study_teams_report(study, specs, records, random))
         figure = team_returns_figure([r.summary for r in records.values()], [s.name for s in study.settings],
-                                     [v.name for v in study.variants], out / f"{study.name}.png", random)
+                                     [v.name for v in study.variants], out / f"{study.name}.png",
+                                     {k: r["agent_returns"] for k, r in random.items()})
         written = {"table": table, "figure": figure}
     else:
         from sb3_br.zoo.stats import learning_curves_figure

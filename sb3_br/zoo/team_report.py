@@ -16,6 +16,7 @@ import os
 import pathlib
 import re
 from collections.abc import Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -75,21 +76,29 @@ def random_team_returns(agent_returns: Mapping[str, float]) -> dict[str, float]:
 
 def teams_table(runs: Sequence[RunSummary], settings: Sequence[str], variants: Mapping[str, str],
                 planned: Mapping[tuple[str, str], int],
-                random: Mapping[str, Mapping[str, float]] | None = None) -> list[str]:
-    """Markdown lines: per setting a table of each variant's return per team, ``mean [95% interval]``.
+                random: Mapping[str, Mapping[str, Any]] | None = None) -> list[str]:
+    """Markdown lines: per setting a table of each variant's return per team, ``mean [95% interval]``,
+    and its final success rate where the setting's ``random.json`` does not say the env has none.
 
     :param variants: variant name -> its algorithm
     :param planned: (setting, variant) -> number of planned runs
-    :param random: setting -> agent -> the random team's return: a last row ``random team``
+    :param random: setting -> its ``random.json`` record (``agent_returns``, ``success_rate``,
+        ``success_flag``): a last row ``random team``
     """
     random = random or {}
     cells = team_cells(runs, settings, list(variants))
+    success: dict[tuple[str, str], list[float]] = {}
+    for summary in sorted(runs, key=lambda r: r.seed):
+        success.setdefault((summary.setting, summary.label), []).append(summary.success_rate)
     lines = []
     for setting in settings:
+        reference = random.get(setting, {})
+        with_success = reference.get("success_flag", True) is not False and "success_rate" in reference
         teams = list(dict.fromkeys(t for per_team in cells[setting].values() for t in per_team))
+        columns = [f"{t} return" for t in teams] + (["success"] if with_success else [])
         lines += [f"### {setting}", "",
-                  "| variant | algorithm | runs | " + " | ".join(f"{t} return" for t in teams) + " |",
-                  "|---|---|---|" + "---|" * len(teams)]
+                  "| variant | algorithm | runs | " + " | ".join(columns) + " |",
+                  "|---|---|---|" + "---|" * len(columns)]
         if not teams:
             lines[-2:] = ["No recorded run yet.", ""]
             continue
@@ -98,11 +107,15 @@ def teams_table(runs: Sequence[RunSummary], settings: Sequence[str], variants: M
             runs_done = len(next(iter(per_team.values()), []))
             row = [variant, algo, f"{runs_done}/{planned.get((setting, variant), 0)}",
                    *(_cell(per_team.get(t, [])) for t in teams)]
+            if with_success:
+                row.append(_cell(success.get((setting, variant), [])))
             lines.append("| " + " | ".join(row) + " |")
-        if setting in random:
-            per_team = random_team_returns(random[setting])
-            lines.append("| random team | random | — | "
-                         + " | ".join(_cell([per_team[t]]) if t in per_team else "—" for t in teams) + " |")
+        if "agent_returns" in reference:
+            per_team = random_team_returns(reference["agent_returns"])
+            row = ["random team", "random", "—", *(_cell([per_team[t]]) if t in per_team else "—" for t in teams)]
+            if with_success:
+                row.append(_cell([reference["success_rate"]]))
+            lines.append("| " + " | ".join(row) + " |")
         lines.append("")
     return lines
 
