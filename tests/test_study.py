@@ -100,7 +100,7 @@ def test_tiny_study_runs_end_to_end_and_resumes_from_its_records(tmp_path: pathl
     assert noisy["settings"]["hyperparams"]["env_kwargs"] == {"max_cycles": 10, "n_agents": 3, "static_goals": True}
 
     table = (out / "tiny.md").read_text()
-    assert "| setting | variant | algorithm | runs | success | r | d_ev | d_ex |" in table
+    assert "| setting | variant | algorithm | runs | success | r | d_ev | d_ex | wall |" in table
     rows = {line.split("|")[2].strip(): [c.strip() for c in line.split("|")[1:-1]]
             for line in table.splitlines() if line.startswith("| static |")}
     assert set(rows) == {"br_td3-d", "br_td3-d.noise=0.3"}
@@ -109,6 +109,7 @@ def test_tiny_study_runs_end_to_end_and_resumes_from_its_records(tmp_path: pathl
         assert row[2:4] == ["br_td3", "1/1"]
         assert row[4] == f"{record['success_rate']:.2f} ± 0.00" and row[6] == f"{record['d_ev']:.1f} ± 0.0"
         assert row[5].startswith("−")  # the rewards are negative distances
+        assert row[8] == f"{record['wall_time_s']:.0f} s"
     assert (out / "tiny.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
     # The records alone: a second call trains nothing, --report-only writes the same table.

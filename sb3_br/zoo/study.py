@@ -295,6 +295,12 @@ def _mean_std(values: list[float], digits: int = 2) -> str:
     return text.replace("-", "−")
 
 
+def _median_wall(records: list[Record]) -> str:
+    """The median wall time of the runs that recorded one (``—`` when none did)."""
+    walls = [r.summary.wall_time_s for r in records if r.summary.wall_time_s is not None]
+    return f"{np.median(walls):.0f} s" if walls else "—"
+
+
 def _reward_per_step(record: Record) -> float:
     """Mean team reward per step over every evaluation episode of the run (Table 1's r, team mean)."""
     from sb3_br.zoo.plots import load_evaluations
@@ -321,10 +327,10 @@ def study_table(study: Study, specs: list[RunSpec], records: dict[int, Record]) 
         f"{', '.join(map(str, timesteps))} timesteps per run.",
         "success: final greedy success rate (mean of the last evaluations); r: mean team reward per step over every "
         "evaluation episode; d_ev / d_ex: successful evaluation / exploration episodes of a run. Each cell: mean ± std "
-        "over the recorded seeds. '—': no recorded run.",
+        "over the recorded seeds; wall: median wall time of a run. '—': no recorded run.",
         "",
-        "| setting | variant | algorithm | runs | success | r | d_ev | d_ex |",
-        "|---|---|---|---|---|---|---|---|",
+        "| setting | variant | algorithm | runs | success | r | d_ev | d_ex | wall |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     cells: dict[tuple[str, str], list[int]] = {}
     for i, spec in enumerate(specs):
@@ -336,7 +342,7 @@ def study_table(study: Study, specs: list[RunSpec], records: dict[int, Record]) 
                _mean_std([r.summary.success_rate for r in done]),
                _mean_std([_reward_per_step(r) for r in done], 3),
                _mean_std([float(r.summary.d_ev) for r in done], 1),
-               _mean_std([float(r.summary.d_ex) for r in done], 1)]
+               _mean_std([float(r.summary.d_ex) for r in done], 1), _median_wall(done)]
         lines.append("| " + " | ".join(row) + " |")
     lines += ["", f"![learning curves]({study.name}.png)", ""]
     return "\n".join(lines)
