@@ -87,8 +87,9 @@ EasyCollection-v0:
   noise_std: 0.3
 
 # Three agents, a static goal layout drawn from each run's seed, goal radius 0.1 in a 0.5 arena,
-# 100-step episodes; 30,000 timesteps, 15 evaluations. Seed 0, one core, 50 greedy episodes:
-# MADDPG 112 s, success 0.46 (return -140); ITD3 103 s, success 0.08 (-192); random team 0.02 (-226).
+# 100-step episodes; 30,000 timesteps, 15 evaluations. When the setting was chosen (seed 0, the final
+# model, 50 greedy episodes): MADDPG success 0.46, ITD3 0.08, random team 0.02. The benchmark's numbers
+# (mean of the last 5 evaluations, 5 seeds) are in docs/benchmark/benchmark.md.
 Collection3-v0:
   env_id: CooperativeCollection-v0
   n_timesteps: 30000
