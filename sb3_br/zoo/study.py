@@ -314,17 +314,23 @@ def _reward_per_step(record: Record) -> float:
     return float((results.mean(axis=-1) / lengths).mean()) if results.size else math.nan
 
 
-def study_table(study: Study, specs: list[RunSpec], records: dict[int, Record]) -> str:
-    """The study's Markdown report: per setting and variant, the final success rate, r, d_ev and d_ex
-    (mean ± std over the recorded seeds) and the count of recorded runs."""
+def _report_header(study: Study, specs: list[RunSpec]) -> list[str]:
+    """The first lines of every study report: its title, description and grid (the same for each kind)."""
     timesteps = sorted({s.cfg.n_timesteps for s in specs})
     seeds = sorted({s.seed for s in specs})
     lines = [f"# Study: {study.name}", ""]
     if study.description:
         lines += [study.description, ""]
-    lines += [
-        f"{study.path.name}: {len(study.settings)} setting(s) x {len(study.variants)} variant(s) x seeds {seeds}, "
-        f"{', '.join(map(str, timesteps))} timesteps per run.",
+    return [*lines,
+            f"{study.path.name}: {len(study.settings)} setting(s) x {len(study.variants)} variant(s) x seeds {seeds}, "
+            f"{', '.join(map(str, timesteps))} timesteps per run."]
+
+
+def study_table(study: Study, specs: list[RunSpec], records: dict[int, Record]) -> str:
+    """The study's Markdown report: per setting and variant, the final success rate, r, d_ev and d_ex
+    (mean ± std over the recorded seeds) and the count of recorded runs."""
+    lines = [
+        *_report_header(study, specs),
         "success: final greedy success rate (mean of the last evaluations); r: mean team reward per step over every "
         "evaluation episode; d_ev / d_ex: successful evaluation / exploration episodes of a run. Each cell: mean ± std "
         "over the recorded seeds; wall: median wall time of a run. '—': no recorded run.",
@@ -356,17 +362,11 @@ def study_teams_report(study: Study, specs: list[RunSpec], records: dict[int, Re
     (the random team's reference row)."""
     from sb3_br.zoo.team_report import teams_table
 
-    timesteps = sorted({s.cfg.n_timesteps for s in specs})
-    seeds = sorted({s.seed for s in specs})
     planned: dict[tuple[str, str], int] = {}
     for spec in specs:
         planned[(spec.setting, spec.column.label)] = planned.get((spec.setting, spec.column.label), 0) + 1
-    lines = [f"# Study: {study.name}", ""]
-    if study.description:
-        lines += [study.description, ""]
-    lines += [
-        f"{study.path.name}: {len(study.settings)} setting(s) x {len(study.variants)} variant(s) x seeds {seeds}, "
-        f"{', '.join(map(str, timesteps))} timesteps per run.",
+    lines = [
+        *_report_header(study, specs),
         "Each cell: a team's final return (the mean over its agents of each agent's mean episode return over the "
         "last evaluations), mean over the recorded seeds with the Student-t 95% interval of that mean; "
         "'—': no recorded run. success (worlds that report it): the final greedy success rate, likewise. "

@@ -35,10 +35,7 @@ def team_of(agent: str) -> str:
 
 def team_returns(summary: RunSummary) -> dict[str, float]:
     """Team -> mean final return of its agents in one run, teams in the order they first appear."""
-    by_team: dict[str, list[float]] = {}
-    for agent, value in zip(summary.agents, summary.agent_returns):
-        by_team.setdefault(team_of(agent), []).append(value)
-    return {team: float(np.mean(values)) for team, values in by_team.items()}
+    return returns_by_team(dict(zip(summary.agents, summary.agent_returns)))
 
 
 def interval(values: Sequence[float], level: float = LEVEL) -> tuple[float, float, float]:
@@ -66,8 +63,9 @@ def team_cells(runs: Sequence[RunSummary], settings: Sequence[str], variants: Se
     return cells
 
 
-def random_team_returns(agent_returns: Mapping[str, float]) -> dict[str, float]:
-    """Team -> the mean of its agents' returns, from agent -> return (the random team's, say)."""
+def returns_by_team(agent_returns: Mapping[str, float]) -> dict[str, float]:
+    """Team -> the mean of its agents' returns, from agent -> return (a run's, or the random team's),
+    teams in the order they first appear."""
     by_team: dict[str, list[float]] = {}
     for agent, value in agent_returns.items():
         by_team.setdefault(team_of(agent), []).append(float(value))
@@ -111,7 +109,7 @@ def teams_table(runs: Sequence[RunSummary], settings: Sequence[str], variants: M
                 row.append(_cell(success.get((setting, variant), [])))
             lines.append("| " + " | ".join(row) + " |")
         if "agent_returns" in reference:
-            per_team = random_team_returns(reference["agent_returns"])
+            per_team = returns_by_team(reference["agent_returns"])
             row = ["random team", "random", "—", *(_cell([per_team[t]]) if t in per_team else "—" for t in teams)]
             if with_success:
                 row.append(_cell([reference["success_rate"]]))
@@ -139,7 +137,7 @@ def team_returns_figure(runs: Sequence[RunSummary], settings: Sequence[str], var
             means = np.array([s[0] for s in stats])
             errors = np.abs(np.array([[s[0] - s[1] for s in stats], [s[2] - s[0] for s in stats]]))
             bars = ax.bar(x + (k - (len(teams) - 1) / 2) * width, means, width, yerr=errors, capsize=3, label=team)
-            random_team = random_team_returns(random.get(setting, {}))
+            random_team = returns_by_team(random.get(setting, {}))
             if team in random_team:
                 ax.axhline(random_team[team], color=bars.patches[0].get_facecolor(), linestyle="--", linewidth=1.0,
                            label=f"{team}, random team")
