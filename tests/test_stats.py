@@ -16,9 +16,9 @@ REPS = 200  # bootstrap replications: enough for the checks below, fast
 
 
 def _summary(label: str, setting: str, seed: int, success: float = 0.0, ret: float = -50.0, d_ev: int = 0,
-             d_ex: int = 0) -> RunSummary:
+             d_ex: int = 0, wall: float | None = 1.0) -> RunSummary:
     return RunSummary(label=label, setting=setting, seed=seed, success_rate=success, team_return=ret, d_ev=d_ev,
-                      d_ex=d_ex, agents=("agent_0", "agent_1"), agent_returns=(ret, ret), wall_time_s=1.0,
+                      d_ex=d_ex, agents=("agent_0", "agent_1"), agent_returns=(ret, ret), wall_time_s=wall,
                       n_timesteps=1000, final_k=5, n_evaluations=5)
 
 
@@ -153,6 +153,14 @@ def test_event_totals_sum_over_seeds() -> None:
                                              ("isac", "a"): (0, 7, 1)}
     table = stats.events_table(summaries)
     assert "| br-TD3-n | 7 / 40 | 1 / 4 |" in table and "| ISAC | 0 / 7 | — |" in table
+
+
+def test_wall_table_gives_the_median_run_per_setting() -> None:
+    summaries = [_summary("maddpg", "a", 0, wall=100.0), _summary("maddpg", "a", 1, wall=300.0),
+                 _summary("maddpg", "a", 2, wall=110.0), _summary("maddpg", "b", 0, wall=None),
+                 _summary("isac", "b", 0, wall=50.4)]
+    table = stats.wall_table(summaries)
+    assert "| MADDPG | 110 s | — |" in table and "| ISAC | — | 50 s |" in table
 
 
 def test_normalized_return_maps_random_to_0_and_best_to_1() -> None:

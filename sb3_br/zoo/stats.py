@@ -253,6 +253,20 @@ def events_table(summaries: Sequence[RunSummary], no_success: Collection[str] = 
     return "\n".join(lines) + "\n"
 
 
+def wall_table(summaries: Sequence[RunSummary]) -> str:
+    """Markdown: per algorithm and setting, the median wall time of a run (what each algorithm costs)."""
+    settings = sorted({s.setting for s in summaries})
+    walls: dict[tuple[str, str], list[float]] = {}
+    for s in summaries:
+        if s.wall_time_s is not None:
+            walls.setdefault((s.label, s.setting), []).append(s.wall_time_s)
+    lines = ["| algorithm | " + " | ".join(settings) + " |", "|---|" + "---|" * len(settings)]
+    for label in ordered_labels(summaries):
+        row = [f"{np.median(walls[(label, st)]):.0f} s" if (label, st) in walls else "—" for st in settings]
+        lines.append(f"| {_title(label)} | " + " | ".join(row) + " |")
+    return "\n".join(lines) + "\n"
+
+
 def performance_profile_figure(summaries: Sequence[RunSummary], random_returns: Mapping[str, float],
                                path: str | os.PathLike, reps: int = BOOTSTRAP_REPS,
                                seed: int = BOOTSTRAP_SEED, no_success: Collection[str] = ()) -> pathlib.Path:
@@ -377,6 +391,9 @@ def benchmark_report(runs: Mapping[pathlib.Path, RunSummary], random_returns: Ma
         "## Successful episodes (Table 1's d_ev / d_ex, summed over the seeds)",
         "",
         events_table(summaries, no_success),
+        "## Cost (median wall time of a run, two runs side by side on 2 cores)",
+        "",
+        wall_table(summaries),
         "## Figures",
         "",
         "![performance profiles](performance_profile.png)",
