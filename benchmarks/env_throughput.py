@@ -14,10 +14,12 @@ import argparse
 import statistics
 import time
 from collections.abc import Callable
+from pathlib import Path
 
 import numpy as np
 
 import envs
+from sb3_br.common.measured import record_stdout
 
 StepFn = Callable[[], int]  # runs one call, returns the world-steps it made
 
@@ -86,23 +88,26 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--seconds", type=float, default=0.5, help="length of one timed window")
     parser.add_argument("--repeats", type=int, default=5, help="timed windows per row (median reported)")
+    parser.add_argument("--record", type=Path, default=None,
+                        help="also write the printed output to this file (a committed record the README quotes)")
     args = parser.parse_args()
-    rng = np.random.default_rng(0)
-    rows: list[tuple[str, float]] = []
-    try:
-        rows.append(
-            ("mpe2 simple_spread_v3 (N=3, continuous)", measure(_mpe2_stepper(rng), args.seconds, args.repeats))
-        )
-    except ImportError:
-        print("mpe2 is not installed: its row is skipped (pip install mpe2)")
-    rows.append(("envs parallel_env (N=3)", measure(_single_stepper(rng), args.seconds, args.repeats)))
-    for n_envs in (1, 16, 64, 256):
-        rows.append((f"envs make_vec n_envs={n_envs}", measure(_vec_stepper(rng, n_envs), args.seconds, args.repeats)))
-    base = rows[0][1] if rows[0][0].startswith("mpe2") else None
-    print(f"{'env':<42} {'joint steps/s':>14} {'x mpe2':>8}")
-    for name, rate in rows:
-        ratio = f"{rate / base:8.1f}" if base else f"{'-':>8}"
-        print(f"{name:<42} {rate:14,.0f} {ratio}")
+    with record_stdout(args.record):
+        rng = np.random.default_rng(0)
+        rows: list[tuple[str, float]] = []
+        try:
+            rows.append(
+                ("mpe2 simple_spread_v3 (N=3, continuous)", measure(_mpe2_stepper(rng), args.seconds, args.repeats))
+            )
+        except ImportError:
+            print("mpe2 is not installed: its row is skipped (pip install mpe2)")
+        rows.append(("envs parallel_env (N=3)", measure(_single_stepper(rng), args.seconds, args.repeats)))
+        for n_envs in (1, 16, 64, 256):
+            rows.append((f"envs make_vec n_envs={n_envs}", measure(_vec_stepper(rng, n_envs), args.seconds, args.repeats)))
+        base = rows[0][1] if rows[0][0].startswith("mpe2") else None
+        print(f"{'env':<42} {'joint steps/s':>14} {'x mpe2':>8}")
+        for name, rate in rows:
+            ratio = f"{rate / base:8.1f}" if base else f"{'-':>8}"
+            print(f"{name:<42} {rate:14,.0f} {ratio}")
 
 
 if __name__ == "__main__":

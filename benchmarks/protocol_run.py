@@ -25,12 +25,14 @@ import statistics
 import tempfile
 import time
 from collections.abc import Iterator
+from pathlib import Path
 from typing import Any
 
 import torch as th
 
 from sb3_br.common.callbacks import TeamEvalCallback
 from sb3_br.common.centralized.learner import CentralizedTeam
+from sb3_br.common.measured import record_stdout
 from sb3_br.common.team import TeamAlgorithm
 from sb3_br.zoo.config import load_run_config
 from sb3_br.zoo.exp_manager import ExperimentManager, TrainOptions
@@ -110,36 +112,39 @@ def main() -> None:
     parser.add_argument("--algos", nargs="+", default=["br_td3-d", "br_sac-d", "maddpg"], help="Table 1 labels")
     parser.add_argument("--n-envs", nargs="+", type=int, default=[1, 64], help="worlds stepped together")
     parser.add_argument("--repeats", type=int, default=1, help="runs of each cell (medians are printed)")
+    parser.add_argument("--record", type=Path, default=None,
+                        help="also write the printed output to this file (a committed record the README quotes)")
     args = parser.parse_args()
     th.set_num_threads(1)
-    cells = [(a, b, f) for a in args.algos for b in args.n_envs for f in (True, False)]
-    runs: dict[tuple[str, int, bool], list[dict[str, float]]] = {c: [] for c in cells}
-    one_run(cells[0][0], cells[0][1], 0.001, fused=cells[0][2])  # warm-up: imports and first allocations
-    for _ in range(args.repeats):
-        for cell in cells:  # fused and separate alternate: drift hits both
-            runs[cell].append(one_run(*cell[:2], args.budget, fused=cell[2]))
-            r = runs[cell][-1]
-            print(f"  ran {cell[0]:<9} n_envs={cell[1]:<3} fused={cell[2]!s:<5} {r['wall']:7.1f} s", flush=True)
+    with record_stdout(args.record):
+        cells = [(a, b, f) for a in args.algos for b in args.n_envs for f in (True, False)]
+        runs: dict[tuple[str, int, bool], list[dict[str, float]]] = {c: [] for c in cells}
+        one_run(cells[0][0], cells[0][1], 0.001, fused=cells[0][2])  # warm-up: imports and first allocations
+        for _ in range(args.repeats):
+            for cell in cells:  # fused and separate alternate: drift hits both
+                runs[cell].append(one_run(*cell[:2], args.budget, fused=cell[2]))
+                r = runs[cell][-1]
+                print(f"  ran {cell[0]:<9} n_envs={cell[1]:<3} fused={cell[2]!s:<5} {r['wall']:7.1f} s", flush=True)
 
-    def med(cell: tuple[str, int, bool], key: str) -> float:
-        return statistics.median(r[key] for r in runs[cell])
+        def med(cell: tuple[str, int, bool], key: str) -> float:
+            return statistics.median(r[key] for r in runs[cell])
 
-    print(f"\nOne protocol run at budget {args.budget:g} ({round(1e6 * args.budget):,} timesteps), torch "
-          f"{th.__version__}, 1 thread, median of {args.repeats}:")
-    print(f"{'algorithm':<10} {'worlds':>6} {'networks':<9} {'wall s':>8} {'collect':>8} {'gradient':>9} "
-          f"{'eval':>7} {'evals':>6} {'steps/agent':>11} {'x separate':>10}")
-    for a, b, f in cells:
-        cell = (a, b, f)
-        speedup = med((a, b, False), "wall") / med(cell, "wall")
-        print(f"{a:<10} {b:>6} {'fused' if f else 'separate':<9} {med(cell, 'wall'):8.1f} "
-              f"{med(cell, 'collection'):8.1f} {med(cell, 'gradient'):9.1f} {med(cell, 'evaluation'):7.1f} "
-              f"{med(cell, 'evaluations'):6.0f} {med(cell, 'grad_steps'):11.0f} {speedup:10.2f}")
-    print("\nExtrapolated to the full protocol (x 1 / budget):")
-    for a, b, f in cells:
-        if f:
-            full = med((a, b, True), "wall") / args.budget
-            print(f"  {a:<10} n_envs={b:<3} fused: {full:6.0f} s per run; Table 1 grid (96 runs, 2 processes) "
-                  f"~{96 * full / 2 / 3600:.1f} h if every column cost this much")
+        print(f"\nOne protocol run at budget {args.budget:g} ({round(1e6 * args.budget):,} timesteps), torch "
+              f"{th.__version__}, 1 thread, median of {args.repeats}:")
+        print(f"{'algorithm':<10} {'worlds':>6} {'networks':<9} {'wall s':>8} {'collect':>8} {'gradient':>9} "
+              f"{'eval':>7} {'evals':>6} {'steps/agent':>11} {'x separate':>10}")
+        for a, b, f in cells:
+            cell = (a, b, f)
+            speedup = med((a, b, False), "wall") / med(cell, "wall")
+            print(f"{a:<10} {b:>6} {'fused' if f else 'separate':<9} {med(cell, 'wall'):8.1f} "
+                  f"{med(cell, 'collection'):8.1f} {med(cell, 'gradient'):9.1f} {med(cell, 'evaluation'):7.1f} "
+                  f"{med(cell, 'evaluations'):6.0f} {med(cell, 'grad_steps'):11.0f} {speedup:10.2f}")
+        print("\nExtrapolated to the full protocol (x 1 / budget):")
+        for a, b, f in cells:
+            if f:
+                full = med((a, b, True), "wall") / args.budget
+                print(f"  {a:<10} n_envs={b:<3} fused: {full:6.0f} s per run; Table 1 grid (96 runs, 2 processes) "
+                      f"~{96 * full / 2 / 3600:.1f} h if every column cost this much")
 
 
 if __name__ == "__main__":

@@ -23,6 +23,7 @@ import argparse
 import statistics
 import time
 from collections.abc import Callable
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -33,6 +34,7 @@ from stable_baselines3.common.noise import NormalActionNoise
 import envs
 from sb3_br import BRSAC, BRTD3, MADDPG
 from sb3_br.common.evaluation import evaluate_team
+from sb3_br.common.measured import record_stdout
 
 OBS_DIM, ACT_DIM, N_AGENTS, BATCH = 14, 2, 3, 1024
 PROTOCOL = {"joint_steps": 1_000_000, "grad_steps_per_agent": 5_000, "eval_episodes": 500}
@@ -144,59 +146,62 @@ def main() -> None:
     """Measure and print the tables."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--record", type=Path, default=None,
+                        help="also write the printed output to this file (a committed record the README quotes)")
     args = parser.parse_args()
     th.set_num_threads(1)
-    r = args.repeats
+    with record_stdout(args.record):
+        r = args.repeats
 
-    print(f"torch {th.__version__}, {th.get_num_threads()} thread(s); medians of {r} repeats\n")
-    collect = {
-        "SB3 TD3, 1 single-agent env (baseline)": sb3_collection_rate(1_000, r),
-        "team runner br-TD3, 3 agents, n_envs=1": team_collection_rate(1, 1_000, r),
-        "  the same with Gaussian action noise": team_collection_rate(1, 1_000, r, noise=True),
-        "team runner br-TD3, 3 agents, n_envs=64": team_collection_rate(64, 100, r),
-    }
-    base = next(iter(collect.values()))
-    print(f"{'collection (acting + env + storing)':<46}{'joint steps/s':>14}{'x SB3':>8}")
-    for name, rate in collect.items():
-        print(f"{name:<46}{rate:>14,.0f}{rate / base:>8.2f}")
+        print(f"torch {th.__version__}, {th.get_num_threads()} thread(s); medians of {r} repeats\n")
+        collect = {
+            "SB3 TD3, 1 single-agent env (baseline)": sb3_collection_rate(1_000, r),
+            "team runner br-TD3, 3 agents, n_envs=1": team_collection_rate(1, 1_000, r),
+            "  the same with Gaussian action noise": team_collection_rate(1, 1_000, r, noise=True),
+            "team runner br-TD3, 3 agents, n_envs=64": team_collection_rate(64, 100, r),
+        }
+        base = next(iter(collect.values()))
+        print(f"{'collection (acting + env + storing)':<46}{'joint steps/s':>14}{'x SB3':>8}")
+        for name, rate in collect.items():
+            print(f"{name:<46}{rate:>14,.0f}{rate / base:>8.2f}")
 
-    # name -> (the SB3 learner it is compared with, one timed unit of its gradient steps)
-    variants: dict[str, tuple[str, Callable[[], int]]] = {
-        "SB3 TD3 (baseline)": ("SB3 TD3 (baseline)", sb3_grad_step(TD3, 40)),
-        "br-TD3 agent (dyadic, N=3), fused": ("SB3 TD3 (baseline)", team_grad_step(BRTD3, 40)),
-        "br-TD3 agent, fused=False": ("SB3 TD3 (baseline)", team_grad_step(BRTD3, 40, policy_kwargs={"fused": False})),
-        "MADDPG agent (N=3), fused": ("SB3 TD3 (baseline)", team_grad_step(MADDPG, 40)),
-        "MADDPG agent, fused=False": ("SB3 TD3 (baseline)", team_grad_step(MADDPG, 40, policy_kwargs={"fused": False})),
-        "SB3 SAC": ("SB3 SAC", sb3_grad_step(SAC, 20)),
-        "br-SAC agent (dyadic, N=3), fused": ("SB3 SAC", team_grad_step(BRSAC, 20)),
-        "br-SAC agent, fused=False": ("SB3 SAC", team_grad_step(BRSAC, 20, policy_kwargs={"fused": False})),
-    }
-    grads = interleaved_rates({name: fn for name, (_, fn) in variants.items()}, r)
-    td3 = grads["SB3 TD3 (baseline)"]
-    print(f"\n{'gradient steps, batch 1,024, (64, 64)':<46}{'steps/s':>14}{'x TD3':>8}{'x SB3 base':>12}")
-    for name, rate in grads.items():
-        print(f"{name:<46}{rate:>14,.0f}{rate / td3:>8.2f}{rate / grads[variants[name][0]]:>12.2f}")
+        # name -> (the SB3 learner it is compared with, one timed unit of its gradient steps)
+        variants: dict[str, tuple[str, Callable[[], int]]] = {
+            "SB3 TD3 (baseline)": ("SB3 TD3 (baseline)", sb3_grad_step(TD3, 40)),
+            "br-TD3 agent (dyadic, N=3), fused": ("SB3 TD3 (baseline)", team_grad_step(BRTD3, 40)),
+            "br-TD3 agent, fused=False": ("SB3 TD3 (baseline)", team_grad_step(BRTD3, 40, policy_kwargs={"fused": False})),
+            "MADDPG agent (N=3), fused": ("SB3 TD3 (baseline)", team_grad_step(MADDPG, 40)),
+            "MADDPG agent, fused=False": ("SB3 TD3 (baseline)", team_grad_step(MADDPG, 40, policy_kwargs={"fused": False})),
+            "SB3 SAC": ("SB3 SAC", sb3_grad_step(SAC, 20)),
+            "br-SAC agent (dyadic, N=3), fused": ("SB3 SAC", team_grad_step(BRSAC, 20)),
+            "br-SAC agent, fused=False": ("SB3 SAC", team_grad_step(BRSAC, 20, policy_kwargs={"fused": False})),
+        }
+        grads = interleaved_rates({name: fn for name, (_, fn) in variants.items()}, r)
+        td3 = grads["SB3 TD3 (baseline)"]
+        print(f"\n{'gradient steps, batch 1,024, (64, 64)':<46}{'steps/s':>14}{'x TD3':>8}{'x SB3 base':>12}")
+        for name, rate in grads.items():
+            print(f"{name:<46}{rate:>14,.0f}{rate / td3:>8.2f}{rate / grads[variants[name][0]]:>12.2f}")
 
-    one_world, ten_worlds = eval_episode_seconds(1, r), eval_episode_seconds(10, r)
-    print(f"\ngreedy evaluation episode ({EPISODE} steps, br-TD3, 3 agents): {one_world * 1e3:.0f} ms on one world, "
-          f"{ten_worlds * 1e3:.0f} ms per episode on 10 worlds side by side")
+        one_world, ten_worlds = eval_episode_seconds(1, r), eval_episode_seconds(10, r)
+        print(f"\ngreedy evaluation episode ({EPISODE} steps, br-TD3, 3 agents): {one_world * 1e3:.0f} ms on one world, "
+              f"{ten_worlds * 1e3:.0f} ms per episode on 10 worlds side by side")
 
-    print("\nOne run of the paper's protocol (1M joint steps, 3 x 5,000 gradient steps, 500 eval episodes on one world):")
-    # br-TD3 explores with Gaussian noise (the configs' setting), br-SAC by sampling its policy.
-    one, noisy, many = (collect[k] for k in ("team runner br-TD3, 3 agents, n_envs=1",
-                                             "  the same with Gaussian action noise",
-                                             "team runner br-TD3, 3 agents, n_envs=64"))
-    for algo, label, rate, g in (
-        ("br-TD3", "n_envs=1", noisy, grads["br-TD3 agent (dyadic, N=3), fused"]),
-        ("br-SAC", "n_envs=1", one, grads["br-SAC agent (dyadic, N=3), fused"]),
-        ("br-TD3", "n_envs=64", many, grads["br-TD3 agent (dyadic, N=3), fused"]),
-        ("br-SAC", "n_envs=64", many, grads["br-SAC agent (dyadic, N=3), fused"]),
-    ):
-        collect_s, grad_s, eval_s = protocol_seconds(rate, g, one_world)
-        total = collect_s + grad_s + eval_s
-        batched = total - eval_s + PROTOCOL["eval_episodes"] * ten_worlds
-        print(f"  {algo:<7} {label:<10} ~{total:,.0f} s = {total / 3600:.2f} h (collection {collect_s:,.0f} s, "
-              f"gradient steps {grad_s:,.0f} s, evaluation {eval_s:,.0f} s; ~{batched:,.0f} s evaluating on 10 worlds)")
+        print("\nOne run of the paper's protocol (1M joint steps, 3 x 5,000 gradient steps, 500 eval episodes on one world):")
+        # br-TD3 explores with Gaussian noise (the configs' setting), br-SAC by sampling its policy.
+        one, noisy, many = (collect[k] for k in ("team runner br-TD3, 3 agents, n_envs=1",
+                                                 "  the same with Gaussian action noise",
+                                                 "team runner br-TD3, 3 agents, n_envs=64"))
+        for algo, label, rate, g in (
+            ("br-TD3", "n_envs=1", noisy, grads["br-TD3 agent (dyadic, N=3), fused"]),
+            ("br-SAC", "n_envs=1", one, grads["br-SAC agent (dyadic, N=3), fused"]),
+            ("br-TD3", "n_envs=64", many, grads["br-TD3 agent (dyadic, N=3), fused"]),
+            ("br-SAC", "n_envs=64", many, grads["br-SAC agent (dyadic, N=3), fused"]),
+        ):
+            collect_s, grad_s, eval_s = protocol_seconds(rate, g, one_world)
+            total = collect_s + grad_s + eval_s
+            batched = total - eval_s + PROTOCOL["eval_episodes"] * ten_worlds
+            print(f"  {algo:<7} {label:<10} ~{total:,.0f} s = {total / 3600:.2f} h (collection {collect_s:,.0f} s, "
+                  f"gradient steps {grad_s:,.0f} s, evaluation {eval_s:,.0f} s; ~{batched:,.0f} s evaluating on 10 worlds)")
 
 
 if __name__ == "__main__":

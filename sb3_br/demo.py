@@ -15,6 +15,7 @@ a random team on the same seeds, prints both, and writes to ``demo_output/``:
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -27,6 +28,7 @@ from envs.render import rollout_frames, save_gif
 from sb3_br.br_td3 import BRTD3
 from sb3_br.common.callbacks import TeamEvalCallback
 from sb3_br.common.evaluation import RandomTeam, TeamEvaluation, evaluate_team
+from sb3_br.common.measured import record_stdout
 from sb3_br.presets import EASY_ENV_ID, EASY_LEARNER, EASY_N_ENVS, EASY_WORLD, easy_noise
 
 ENV_ID = EASY_ENV_ID
@@ -69,6 +71,8 @@ def main(argv: Sequence[str] | None = None) -> dict[str, TeamEvaluation]:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--eval-episodes", type=int, default=20)
     parser.add_argument("--out", type=Path, default=Path("demo_output"))
+    parser.add_argument("--record", type=Path, default=None,
+                        help="also write the summary printed after training to this file (the README quotes it)")
     args = parser.parse_args(argv)
     th.set_num_threads(1)  # small networks: one thread per process is faster than two fighting
 
@@ -85,9 +89,12 @@ def main(argv: Sequence[str] | None = None) -> dict[str, TeamEvaluation]:
 
     trained = evaluate_team(model, eval_env, args.eval_episodes, seed=1000)
     random_team = evaluate_team(RandomTeam(venv, seed=args.seed), eval_env, args.eval_episodes, seed=1000)
-    print(f"\nTrained in {elapsed:.0f} s; {model.n_success_episodes} of {model._episode_num} exploration episodes succeeded")
-    print(f"  trained team ({args.eval_episodes} greedy episodes): {trained.summary()}")
-    print(f"  random team  ({args.eval_episodes} episodes):        {random_team.summary()}")
+    command = ["python", "-m", "sb3_br.demo", *(sys.argv[1:] if argv is None else argv)]
+    print()
+    with record_stdout(args.record, command):
+        print(f"Trained in {elapsed:.0f} s; {model.n_success_episodes} of {model._episode_num} exploration episodes succeeded")
+        print(f"  trained team ({args.eval_episodes} greedy episodes): {trained.summary()}")
+        print(f"  random team  ({args.eval_episodes} episodes):        {random_team.summary()}")
 
     model.save(args.out / "br_td3_team.zip")
     curve_png = plot_curve(args.out / "evaluations.npz", random_team, args.out / "learning_curve.png")

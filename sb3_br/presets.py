@@ -15,10 +15,13 @@ gamma 0.95, lr 1e-3 and noise 0.1, 45-50% with any one of the three changed, 95%
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from stable_baselines3.common.noise import NormalActionNoise
+
+if TYPE_CHECKING:
+    from sb3_br.common.evaluation import TeamEvaluation
 
 EASY_ENV_ID = "CooperativeCollection-v0"
 EASY_WORLD: dict[str, Any] = {
@@ -45,3 +48,38 @@ EASY_LEARNER: dict[str, Any] = {
 def easy_noise(std: float = 0.3) -> NormalActionNoise:
     """Gaussian exploration noise on the normalized 2-d force, for the deterministic actors."""
     return NormalActionNoise(np.zeros(2), std * np.ones(2))
+
+
+# The learning runs of tests/test_learning.py and benchmarks/learning_runs.py: algorithm name ->
+# (training transitions, Gaussian exploration noise). br-SAC explores by sampling its own policy and
+# learns this world in fewer transitions; the budgets keep each run near a minute on 2 cores.
+EASY_LEARNING_RUNS: dict[str, tuple[int, bool]] = {
+    "br_td3": (20_000, True),
+    "br_sac": (12_000, False),
+    "maddpg": (20_000, True),
+    "itd3": (20_000, True),
+}
+EASY_EVAL_EPISODES, EASY_EVAL_SEED = 50, 123
+
+
+def easy_learning_run(algo: str, seed: int = 0) -> tuple[TeamEvaluation, TeamEvaluation]:
+    """Train ``algo`` on the easy world as the learning tests do; return (trained team, random team).
+
+    Both are evaluated greedily on the same 50 episodes (10 worlds, seed 123); the random team
+    acts uniformly from the training env's spaces. On CPU the same seed gives the same numbers.
+    """
+    import envs
+    from sb3_br.algos import get_algo
+    from sb3_br.common.evaluation import RandomTeam, evaluate_team
+
+    if algo not in EASY_LEARNING_RUNS:
+        raise ValueError(f"No easy learning run for {algo!r}; known: {sorted(EASY_LEARNING_RUNS)}.")
+    timesteps, noise = EASY_LEARNING_RUNS[algo]
+    venv = envs.make_vec(EASY_ENV_ID, EASY_N_ENVS, **EASY_WORLD)
+    extra = {"action_noise": easy_noise()} if noise else {}
+    model = get_algo(algo)("MlpPolicy", venv, seed=seed, **EASY_LEARNER, **extra)
+    model.learn(timesteps)
+    eval_env = envs.make_vec(EASY_ENV_ID, 10, **EASY_WORLD)
+    trained = evaluate_team(model, eval_env, EASY_EVAL_EPISODES, seed=EASY_EVAL_SEED)
+    random_team = evaluate_team(RandomTeam(venv, seed=seed), eval_env, EASY_EVAL_EPISODES, seed=EASY_EVAL_SEED)
+    return trained, random_team

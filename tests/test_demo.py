@@ -8,9 +8,16 @@ from sb3_br.demo import main
 
 
 def test_demo_writes_curve_gif_and_model(tmp_path, capsys):
-    results = main(["--timesteps", "1600", "--eval-episodes", "4", "--out", str(tmp_path)])
+    argv = ["--timesteps", "1600", "--eval-episodes", "4", "--out", str(tmp_path), "--record", str(tmp_path / "rec.txt")]
+    results = main(argv)
     out = capsys.readouterr().out
     assert "trained team" in out and "random team" in out
+    # The record holds the command, the machine line and the printed summary (what the README quotes).
+    record = (tmp_path / "rec.txt").read_text().splitlines()
+    assert record[0] == "$ python -m sb3_br.demo " + " ".join(argv)
+    assert record[1].startswith("# ") and "load average" in record[1]
+    assert record[2].startswith("Trained in ") and "trained team (4 greedy episodes)" in record[3]
+    assert len(record) == 5 and "\n".join(record[2:]) in out
     for name in ("learning_curve.png", "trained_team.gif", "br_td3_team.zip", "evaluations.npz"):
         assert (tmp_path / name).stat().st_size > 0, name
     evaluations = np.load(tmp_path / "evaluations.npz")
