@@ -7,6 +7,7 @@ import zipfile
 
 import numpy as np
 import pytest
+import torch as th
 from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback, StopTrainingOnMaxEpisodes
 from stable_baselines3.common.noise import NormalActionNoise
 from team_helpers import TINY, assert_same_parameters, first_obs, make_env, parameters_of, save_load_round_trip
@@ -292,3 +293,22 @@ def test_per_agent_overrides_and_bad_arguments():
         model.predict({"agent_0": np.zeros(8, np.float32)})
     with pytest.raises(RuntimeError, match="driven by its team"):
         model.agents["agent_0"].learn(10)
+
+
+@pytest.mark.parametrize("team_cls", BR_TEAMS)
+def test_two_agents_dyadic_and_nature_are_the_same_learner(team_cls):
+    """With one other agent, the dyadic best response (one per other agent) and the game against
+    nature (one for all others) model the same single agent: same seed, same parameters. The
+    benchmark's easy setting (2 agents) records identical br-TD3-d/-n and br-SAC-d/-n runs for it;
+    with three agents the forms differ."""
+    noise = {"action_noise": NormalActionNoise(np.zeros(2), 0.1 * np.ones(2))} if team_cls is BRTD3 else {}
+    for n_agents, same in ((2, True), (3, False)):
+        runs = []
+        for mode in ("dyadic", "nature"):
+            model = team_cls("MlpPolicy", make_env("single", n_agents=n_agents), br_mode=mode, seed=5, **TINY, **noise)
+            model.learn(100)
+            runs.append(parameters_of(model, "agent_0"))
+        if same:
+            assert_same_parameters(*runs)
+        else:
+            assert runs[0].keys() != runs[1].keys() or any(not th.equal(runs[0][k], runs[1][k]) for k in runs[0])
