@@ -228,3 +228,19 @@ def test_benchmark_report_is_regenerated_identically_and_follows_the_summaries(t
     changed.to_json(paths[0])
     stats.write_benchmark_report(results, tmp_path / "out", reps=REPS)
     assert first["benchmark"].read_text() != text
+
+
+def test_curves_of_seeds_that_evaluate_at_other_timesteps_share_one_grid() -> None:
+    from sb3_br.zoo.plots import on_common_steps
+
+    # Seed a evaluates at 0, 10, 20, 30; seed b (episodes ended earlier) at 5, 12, 19, 26: the grid
+    # spans 5..26, where both are known, and each curve is read there by linear interpolation.
+    grid, curves = on_common_steps([np.array([0, 10, 20, 30]), np.array([5, 12, 19, 26])],
+                                   [np.array([0.0, 1.0, 2.0, 3.0]), np.array([0.0, 7.0, 14.0, 21.0])], points=4)
+    np.testing.assert_allclose(grid, [5, 12, 19, 26])
+    np.testing.assert_allclose(curves[0], [0.5, 1.2, 1.9, 2.6])
+    np.testing.assert_allclose(curves[1], [0.0, 7.0, 14.0, 21.0])
+    # A curve shorter than its timesteps (a smoothing that drops points) is read on its own length.
+    grid, curves = on_common_steps([np.array([0, 10, 20])], [np.array([1.0, 2.0])], points=3)
+    np.testing.assert_allclose(grid, [0, 5, 10])
+    np.testing.assert_allclose(curves[0], [1.0, 1.5, 2.0])

@@ -78,6 +78,20 @@ def mean_and_band(curves: Sequence[np.ndarray], level: float = BAND) -> tuple[np
     return mean, mean - half, mean + half
 
 
+def on_common_steps(steps: Sequence[np.ndarray], curves: Sequence[np.ndarray],
+                    points: int = 50) -> tuple[np.ndarray, list[np.ndarray]]:
+    """Curves of several runs on one grid of timesteps, linearly interpolated.
+
+    Runs that evaluate every k episodes evaluate at different timesteps when episodes end early
+    (on success), so the i-th evaluations of two seeds are not at the same step. The grid spans
+    what every run covers: from the latest first evaluation to the earliest last one.
+    """
+    pairs = [(np.asarray(x, dtype=np.float64)[: len(y)], np.asarray(y, dtype=np.float64)) for x, y in zip(steps, curves)]
+    start, stop = max(x[0] for x, _ in pairs), min(x[-1] for x, _ in pairs)
+    grid = np.linspace(start, stop, points) if stop > start else np.array([start])
+    return grid, [np.interp(grid, x, y) for x, y in pairs]
+
+
 def save_figure(fig: plt.Figure, path: str | os.PathLike) -> pathlib.Path:
     """Save ``fig`` as PNG atomically and close it."""
     out = atomic_write(path, lambda f: fig.savefig(f, format="png", dpi=120, bbox_inches="tight"))

@@ -19,7 +19,15 @@ from typing import Any
 
 import numpy as np
 
-from sb3_br.zoo.plots import load_evaluations, mean_and_band, save_figure, smooth, success_curve, team_reward_curve
+from sb3_br.zoo.plots import (
+    load_evaluations,
+    mean_and_band,
+    on_common_steps,
+    save_figure,
+    smooth,
+    success_curve,
+    team_reward_curve,
+)
 from sb3_br.zoo.reproduce import COLUMNS
 from sb3_br.zoo.run_summary import (
     FINAL_K,
@@ -335,14 +343,17 @@ def learning_curves_figure(runs: Mapping[pathlib.Path, RunSummary], path: str | 
             for row, curve in enumerate((success_curve, team_reward_curve)):
                 if curve is success_curve and setting in no_success:
                     continue
-                mean, low, high = mean_and_band([smooth(curve(d))[0] for d in data], level=CONFIDENCE)
+                # Seeds evaluate at different timesteps where episodes end on success: one shared grid.
+                x, curves = on_common_steps([d["timesteps"] for d in data], [smooth(curve(d))[0] for d in data])
+                mean, low, high = mean_and_band(curves, level=CONFIDENCE)
                 if curve is success_curve:  # a rate: the t band (and the smoothing) can overshoot [0, 1]
                     mean, low, high = (np.clip(a, 0.0, 1.0) for a in (mean, low, high))
-                # Seeds of one configuration evaluate at the same timesteps; the first run's stand for all.
-                x = np.asarray(data[0]["timesteps"][: len(mean)], dtype=np.float64)
                 ax = axes[row][col]
                 (line,) = ax.plot(x, mean, label=f"{_title(label)} ({len(data)} runs)")
                 ax.fill_between(x, low, high, color=line.get_color(), alpha=0.15, linewidth=0)
+        if setting in no_success:
+            axes[0][col].text(0.5, 0.5, "no success flag in this world", ha="center", va="center",
+                              transform=axes[0][col].transAxes)
         for row, ylabel in enumerate(("greedy success rate", "mean team return per episode")):
             ax = axes[row][col]
             ax.set_title(setting)
