@@ -152,13 +152,14 @@ def test_benchmark_study_reports_iqm_and_measures_the_random_team(tmp_path: path
     assert "| algorithm | runs | collection: success | collection: norm. return | spread: success |" in report
     assert "No success flag in spread" in report
     rows: dict[str, list[list[str]]] = {}
-    for line in report.splitlines():  # the headline table's row, then the d_ev / d_ex table's
+    for line in report.splitlines():  # the headline table's row, the d_ev / d_ex table's, the cost table's
         if line.startswith(("| br-TD3-d |", "| MADDPG |")):
             rows.setdefault(line.split("|")[1].strip(), []).append([c.strip() for c in line.split("|")[2:-1]])
     assert set(rows) == {"br-TD3-d", "MADDPG"}
-    for headline, events in rows.values():  # spread: no success rate and no successful episodes to count
+    for headline, events, cost in rows.values():  # spread: no success rate and no successful episodes to count
         assert headline[0] == "4" and headline[3] == "—" and "—" not in (headline[1], headline[2], headline[4])
         assert events[1] == "—" and events[0] != "—"
+        assert len(cost) == 2 and all(cell.endswith(" s") for cell in cost)  # every run recorded its wall time
     for name in ("performance_profile.png", "learning_curves.png"):
         assert (out / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
