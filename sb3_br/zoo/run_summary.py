@@ -16,7 +16,7 @@ import dataclasses
 import json
 import os
 import pathlib
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from typing import Any
 
 import numpy as np
@@ -230,6 +230,12 @@ def random_team_evaluation(env: Any, n_episodes: int = 100, seed: int = 0) -> An
     from sb3_br.common.evaluation import RandomTeam, evaluate_team
 
     return evaluate_team(RandomTeam(env, seed=seed), env, n_episodes, seed=seed)
+
+
+def median_wall(summaries: Iterable[RunSummary]) -> str:
+    """The median wall time of the runs that recorded one, as a table cell (``—`` when none did)."""
+    walls = [s.wall_time_s for s in summaries if s.wall_time_s is not None]
+    return f"{np.median(walls):.0f} s" if walls else "—"
 
 
 def random_team_return(env: Any, n_episodes: int = 100, seed: int = 0) -> float:

@@ -36,6 +36,7 @@ from sb3_br.zoo.run_summary import (
     collect_run,
     load_random_baselines,
     load_summaries,
+    median_wall,
     random_team_return,
     settings_without_success,
     summary_from_evaluations,
@@ -264,13 +265,9 @@ def events_table(summaries: Sequence[RunSummary], no_success: Collection[str] = 
 def wall_table(summaries: Sequence[RunSummary]) -> str:
     """Markdown: per algorithm and setting, the median wall time of a run (what each algorithm costs)."""
     settings = sorted({s.setting for s in summaries})
-    walls: dict[tuple[str, str], list[float]] = {}
-    for s in summaries:
-        if s.wall_time_s is not None:
-            walls.setdefault((s.label, s.setting), []).append(s.wall_time_s)
     lines = ["| algorithm | " + " | ".join(settings) + " |", "|---|" + "---|" * len(settings)]
     for label in ordered_labels(summaries):
-        row = [f"{np.median(walls[(label, st)]):.0f} s" if (label, st) in walls else "—" for st in settings]
+        row = [median_wall(s for s in summaries if (s.label, s.setting) == (label, st)) for st in settings]
         lines.append(f"| {_title(label)} | " + " | ".join(row) + " |")
     return "\n".join(lines) + "\n"
 

@@ -49,6 +49,7 @@ from sb3_br.zoo.reproduce import Column, Record, RunSpec, require_evaluations, r
 from sb3_br.zoo.run_summary import (
     RANDOM_FILE,
     load_random_records,
+    median_wall,
     random_team_evaluation,
     write_random_baseline,
 )
@@ -295,12 +296,6 @@ def _mean_std(values: list[float], digits: int = 2) -> str:
     return text.replace("-", "−")
 
 
-def _median_wall(records: list[Record]) -> str:
-    """The median wall time of the runs that recorded one (``—`` when none did)."""
-    walls = [r.summary.wall_time_s for r in records if r.summary.wall_time_s is not None]
-    return f"{np.median(walls):.0f} s" if walls else "—"
-
-
 def _reward_per_step(record: Record) -> float:
     """Mean team reward per step over every evaluation episode of the run (Table 1's r, team mean)."""
     from sb3_br.zoo.plots import load_evaluations
@@ -348,7 +343,7 @@ def study_table(study: Study, specs: list[RunSpec], records: dict[int, Record]) 
                _mean_std([r.summary.success_rate for r in done]),
                _mean_std([_reward_per_step(r) for r in done], 3),
                _mean_std([float(r.summary.d_ev) for r in done], 1),
-               _mean_std([float(r.summary.d_ex) for r in done], 1), _median_wall(done)]
+               _mean_std([float(r.summary.d_ex) for r in done], 1), median_wall(r.summary for r in done)]
         lines.append("| " + " | ".join(row) + " |")
     lines += ["", f"![learning curves]({study.name}.png)", ""]
     return "\n".join(lines)
