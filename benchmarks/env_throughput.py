@@ -14,12 +14,11 @@ import argparse
 import statistics
 import time
 from collections.abc import Callable
-from pathlib import Path
 
 import numpy as np
 
 import envs
-from sb3_br.common.measured import record_stdout
+from sb3_br.common.measured import add_record_option, record_stdout
 
 StepFn = Callable[[], int]  # runs one call, returns the world-steps it made
 
@@ -88,8 +87,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--seconds", type=float, default=0.5, help="length of one timed window")
     parser.add_argument("--repeats", type=int, default=5, help="timed windows per row (median reported)")
-    parser.add_argument("--record", type=Path, default=None,
-                        help="also write the printed output to this file (a committed record the README quotes)")
+    add_record_option(parser)
     args = parser.parse_args()
     with record_stdout(args.record):
         rng = np.random.default_rng(0)

@@ -11,11 +11,10 @@ from __future__ import annotations
 
 import argparse
 import time
-from pathlib import Path
 
 import torch as th
 
-from sb3_br.common.measured import record_stdout
+from sb3_br.common.measured import add_record_option, record_stdout
 from sb3_br.presets import EASY_EVAL_EPISODES, EASY_LEARNING_RUNS, easy_learning_run
 
 
@@ -23,8 +22,7 @@ def main() -> None:
     """Run each algorithm's learning run and print one row per algorithm."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--algos", nargs="+", default=sorted(EASY_LEARNING_RUNS), choices=sorted(EASY_LEARNING_RUNS))
-    parser.add_argument("--record", type=Path, default=None,
-                        help="also write the printed output to this file (a committed record the README quotes)")
+    add_record_option(parser)
     args = parser.parse_args()
     th.set_num_threads(1)
     with record_stdout(args.record):

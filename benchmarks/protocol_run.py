@@ -25,14 +25,13 @@ import statistics
 import tempfile
 import time
 from collections.abc import Iterator
-from pathlib import Path
 from typing import Any
 
 import torch as th
 
 from sb3_br.common.callbacks import TeamEvalCallback
 from sb3_br.common.centralized.learner import CentralizedTeam
-from sb3_br.common.measured import record_stdout
+from sb3_br.common.measured import add_record_option, record_stdout
 from sb3_br.common.team import TeamAlgorithm
 from sb3_br.zoo.config import load_run_config
 from sb3_br.zoo.exp_manager import ExperimentManager, TrainOptions
@@ -112,8 +111,7 @@ def main() -> None:
     parser.add_argument("--algos", nargs="+", default=["br_td3-d", "br_sac-d", "maddpg"], help="Table 1 labels")
     parser.add_argument("--n-envs", nargs="+", type=int, default=[1, 64], help="worlds stepped together")
     parser.add_argument("--repeats", type=int, default=1, help="runs of each cell (medians are printed)")
-    parser.add_argument("--record", type=Path, default=None,
-                        help="also write the printed output to this file (a committed record the README quotes)")
+    add_record_option(parser)
     args = parser.parse_args()
     th.set_num_threads(1)
     with record_stdout(args.record):

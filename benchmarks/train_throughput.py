@@ -23,7 +23,6 @@ import argparse
 import statistics
 import time
 from collections.abc import Callable
-from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -34,7 +33,7 @@ from stable_baselines3.common.noise import NormalActionNoise
 import envs
 from sb3_br import BRSAC, BRTD3, MADDPG
 from sb3_br.common.evaluation import evaluate_team
-from sb3_br.common.measured import record_stdout
+from sb3_br.common.measured import add_record_option, record_stdout
 
 OBS_DIM, ACT_DIM, N_AGENTS, BATCH = 14, 2, 3, 1024
 PROTOCOL = {"joint_steps": 1_000_000, "grad_steps_per_agent": 5_000, "eval_episodes": 500}
@@ -146,8 +145,7 @@ def main() -> None:
     """Measure and print the tables."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=5)
-    parser.add_argument("--record", type=Path, default=None,
-                        help="also write the printed output to this file (a committed record the README quotes)")
+    add_record_option(parser)
     args = parser.parse_args()
     th.set_num_threads(1)
     with record_stdout(args.record):

@@ -28,7 +28,7 @@ from envs.render import rollout_frames, save_gif
 from sb3_br.br_td3 import BRTD3
 from sb3_br.common.callbacks import TeamEvalCallback
 from sb3_br.common.evaluation import RandomTeam, TeamEvaluation, evaluate_team
-from sb3_br.common.measured import record_stdout
+from sb3_br.common.measured import add_record_option, record_stdout
 from sb3_br.presets import EASY_ENV_ID, EASY_LEARNER, EASY_N_ENVS, EASY_WORLD, easy_noise
 
 ENV_ID = EASY_ENV_ID
@@ -71,8 +71,7 @@ def main(argv: Sequence[str] | None = None) -> dict[str, TeamEvaluation]:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--eval-episodes", type=int, default=20)
     parser.add_argument("--out", type=Path, default=Path("demo_output"))
-    parser.add_argument("--record", type=Path, default=None,
-                        help="also write the summary printed after training to this file (the README quotes it)")
+    add_record_option(parser, "the summary printed after training")
     args = parser.parse_args(argv)
     th.set_num_threads(1)  # small networks: one thread per process is faster than two fighting
 

@@ -10,9 +10,11 @@ the README and ``tests/test_readme_records.py`` checks that the README holds wha
 
 from __future__ import annotations
 
+import argparse
 import contextlib
 import io
 import os
+import pathlib
 import shlex
 import sys
 import time
@@ -28,6 +30,14 @@ def machine_line() -> str:
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     return (f"torch {th.__version__}, {th.get_num_threads()} torch thread(s), {os.cpu_count()} CPU(s), "
             f"load average {load:.2f} at the start")
+
+
+def add_record_option(parser: argparse.ArgumentParser,
+                      what: str = "the printed output") -> argparse.ArgumentParser:
+    """Give a command the ``--record FILE`` option that :func:`record_stdout` reads."""
+    parser.add_argument("--record", type=pathlib.Path, default=None,
+                        help=f"also write {what} to this file (a committed record the README quotes)")
+    return parser
 
 
 class _Tee(io.TextIOBase):
