@@ -14,6 +14,9 @@ report: table
 seeds: [0, 1, 2]
 budget: 1.0
 n_envs: 50
+# The protocol rows (br_td3-d, maddpg) are exactly Table 1's static runs of the same seeds: their
+# records are copied from there (settings compared key by key) instead of trained twice.
+reuse: [../docs/results/table1]
 settings:
   - name: static
     env: CooperativeCollectionStatic-v0

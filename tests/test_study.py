@@ -74,9 +74,10 @@ def _error(argv: list[str], capsys: pytest.CaptureFixture[str]) -> str:
          "tiny.yml: variants: name 'v' is used twice"),
         ({"report": "plot"}, "tiny.yml: 'report' must be one of table, benchmark"),
         ({"budget": 1e-6}, "fewer than eval_every_episodes=2: the run would have no evaluation"),
+        ({"reuse": ["no_such_records"]}, "tiny.yml: 'reuse': "),
     ],
     ids=["top-key", "setting-key", "variant-key", "column", "env-key", "learner-key", "value", "env-kwarg", "column-param",
-         "owned-key", "name", "twice", "report", "no-evaluation"],
+         "owned-key", "name", "twice", "report", "no-evaluation", "reuse"],
 )
 def test_bad_study_files_are_one_line_errors(tmp_path: pathlib.Path, capsys, changes, expected):
     path = _study(tmp_path, **changes)
@@ -127,6 +128,36 @@ def test_tiny_study_runs_end_to_end_and_resumes_from_its_records(tmp_path: pathl
     changed = _study(tmp_path, variants=[{"name": "br_td3-d", "algo": "br_td3-d", "hyperparams": {"gamma": 0.9}}])
     err = _error(["study", "--config", str(changed), "-f", "out"], capsys)
     assert "records/static/br_td3-d/seed_0.json was made with other settings" in err and "hyperparams.gamma" in err
+
+
+def test_reuse_copies_only_records_made_with_the_same_settings(tmp_path: pathlib.Path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    first = _study(tmp_path, variants=[{"name": "br_td3-d", "algo": "br_td3-d"}])
+    code, _, err = call_main(["study", "--config", str(first), "-f", "first"], capsys)
+    assert code == 0, err
+    source = tmp_path / "first" / "records" / "static" / "br_td3-d" / "seed_0.json"
+
+    # The same cell under another study (and another records folder), beside one whose noise differs
+    # and one whose budget differs: only the identical cell is copied, the others train.
+    (tmp_path / "second").mkdir()
+    second = _study(tmp_path / "second", name="second", reuse=["../first/records"])
+    # A relative study path: the records' provenance reads as a path from the working directory.
+    code, stdout, err = call_main(["study", "--config", str(second.relative_to(tmp_path)), "-f", "second_out"], capsys)
+    assert code == 0, err
+    assert "study: 1 cell(s) copied from identical runs in first/records" in stdout
+    assert "2 runs (1 finished, skipped; 1 to run" in stdout
+    copied = tmp_path / "second_out" / "records" / "static" / "br_td3-d" / "seed_0.json"
+    assert json.loads(copied.read_text()) == {**json.loads(source.read_text()), "copied_from": "first/records/static/br_td3-d/seed_0.json"}
+    npz = "seed_0.evaluations.npz"
+    assert (copied.parent / npz).read_bytes() == (source.parent / npz).read_bytes()
+    assert not (tmp_path / "second_out" / "runs" / "static" / "br_td3-d").exists()  # never trained here
+    assert (tmp_path / "second_out" / "runs" / "static" / "br_td3-d.noise=0.3").is_dir()
+
+    third = _study(tmp_path / "second", name="third", budget=0.0004, reuse=["../first/records"],
+                   variants=[{"name": "br_td3-d", "algo": "br_td3-d"}])
+    code, stdout, err = call_main(["study", "--config", str(third), "-f", "third_out"], capsys)
+    assert code == 0, err
+    assert "copied" not in stdout and "1 runs (0 finished, skipped; 1 to run" in stdout
 
 
 def test_benchmark_study_reports_iqm_and_measures_the_random_team(tmp_path: pathlib.Path, capsys, monkeypatch):

@@ -9,6 +9,9 @@ of Table 1 -- ``br_td3-d``, ``maddpg``, ... -- with optional overrides that chan
     seeds: [0, 1, 2]
     budget: 1.0                 # scale factor on each entry's n_timesteps (1.0: the zoo config's)
     n_envs: 64                  # optional: worlds per run for every cell (default: each entry's)
+    reuse: [../docs/results/table1]  # optional: records folders of other grids (relative to this
+                                # file's folder); a record there made with exactly a cell's settings
+                                # is copied in instead of training that cell again (adopt_reused_records)
     hyperparams: {}             # optional: over every cell
     settings:
       - name: static
@@ -34,6 +37,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import pathlib
 import re
 from collections.abc import Mapping
@@ -43,21 +47,25 @@ from typing import Any
 import numpy as np
 
 from sb3_br.algos import ALGOS
+from sb3_br.common.utils import atomic_write
 from sb3_br.zoo.config import RunConfig, load_run_config, make_envs, read_yaml
 from sb3_br.zoo.exp_manager import EVAL_SEED_OFFSET
 from sb3_br.zoo.reproduce import Column, Record, RunSpec, require_evaluations, resolve_column, run_grid
 from sb3_br.zoo.run_summary import (
     RANDOM_FILE,
+    RunSummary,
     load_random_records,
     median_wall,
     random_team_evaluation,
+    summary_path,
     write_random_baseline,
 )
 from sb3_br.zoo.schema import validate_env_kwargs, validate_hyperparams
 from sb3_br.zoo.utils import ZooError, write_text
 
 REPORTS = ("table", "benchmark", "teams")
-STUDY_KEYS = ("name", "description", "report", "seeds", "budget", "n_envs", "hyperparams", "settings", "variants")
+STUDY_KEYS = ("name", "description", "report", "seeds", "budget", "n_envs", "hyperparams", "reuse", "settings",
+              "variants")
 SETTING_KEYS = ("name", "description", "env", "env_kwargs", "eval_env_kwargs", "hyperparams")
 VARIANT_KEYS = ("name", "description", "algo", "hyperparams", "env_kwargs", "eval_env_kwargs")
 # Hyperparameters a study sets in its own way: the budget scales n_timesteps, n_envs is one key,
@@ -108,6 +116,7 @@ class Study:
     n_envs: int | None = None
     hyperparams: dict[str, Any] = field(default_factory=dict)
     description: str = ""
+    reuse: list[pathlib.Path] = field(default_factory=list)
 
 
 def _check_keys(data: dict[str, Any], allowed: tuple[str, ...], where: str) -> None:
@@ -170,6 +179,13 @@ def load_study(path: str | pathlib.Path) -> Study:
     n_envs = data.get("n_envs")
     if n_envs is not None and (isinstance(n_envs, bool) or not isinstance(n_envs, int) or n_envs < 1):
         raise ZooError(f"{where}: 'n_envs' must be a positive integer, got {n_envs!r}")
+    reuse = data.get("reuse") or []
+    if not isinstance(reuse, list) or not all(isinstance(r, str) for r in reuse):
+        raise ZooError(f"{where}: 'reuse' must be a list of records folders, got {reuse!r}")
+    reuse = [pathlib.Path(os.path.normpath(path.parent / r)) for r in reuse]  # from the study file, so that any working directory will do
+    missing = [r for r in reuse if not r.is_dir()]
+    if missing:
+        raise ZooError(f"{where}: 'reuse': {missing[0]} is not a folder (paths are relative to the study file)")
     settings = []
     for j, entry in enumerate(_entries(data, "settings", where)):
         at = f"{where}: settings[{j}]"
@@ -208,7 +224,7 @@ def load_study(path: str | pathlib.Path) -> Study:
             raise ZooError(f"{where}: {kind}: name {twice[0]!r} is used twice")
     return Study(name=name, path=path, report=report, seeds=list(dict.fromkeys(seeds)), budget=float(budget),
                  settings=settings, variants=variants, n_envs=n_envs, hyperparams=_hyperparams(data, where),
-                 description=str(data.get("description", "")).strip())
+                 description=str(data.get("description", "")).strip(), reuse=reuse)
 
 
 @dataclass
@@ -281,6 +297,44 @@ def plan_study(study: Study, opts: StudyOptions) -> list[RunSpec]:
                 path = out / "runs" / setting.name / variant.name / f"seed_{seed}"
                 specs.append(RunSpec(variant.column, setting.name, seed, path, cfg, records, command="study"))
     return specs
+
+
+def adopt_reused_records(specs: list[RunSpec], reuse: list[pathlib.Path]) -> int:
+    """Copy into each unrecorded cell's record an identical run's record from a ``reuse`` folder.
+
+    A record counts only where its stored settings equal the cell's exactly (label, algorithm, env
+    key, seed and every hyperparameter, ``n_envs`` and ``n_timesteps`` included): a seeded run on
+    CPU is reproducible, so that run *is* this cell's run, and training it again would spend its
+    CPU time for the same numbers. The copy keeps the run's own wall time and says where it came
+    from (``copied_from``); the npz is written before the summary, as :func:`collect_run` does.
+    Returns how many cells were adopted.
+    """
+    adopted = 0
+    for spec in specs:
+        if spec.record_path.is_file():
+            continue
+        wanted = json.loads(json.dumps(spec.settings()))
+        for folder in reuse:
+            source = summary_path(folder, spec.setting, spec.column.label, spec.seed)
+            if not source.is_file():
+                continue
+            data = json.loads(source.read_text())
+            if data.get("settings") != wanted:
+                continue  # the same name, another run (a different budget, world count, ...)
+            try:
+                summary = RunSummary.from_dict(data, source=str(source))
+            except ValueError as exc:
+                raise ZooError(f"{source}: not a run record: {exc}") from None
+            npz = summary.evaluations_path(source)
+            if npz is None or not npz.is_file():
+                raise ZooError(f"{source}: its evaluations file {summary.evaluations} is missing")
+            payload = npz.read_bytes()
+            atomic_write(spec.record_path.parent / npz.name, lambda f, b=payload: f.write(b))
+            write_text(spec.record_path, json.dumps({**data, "copied_from": source.as_posix()}, indent=2,
+                                                    sort_keys=True) + "\n")
+            adopted += 1
+            break
+    return adopted
 
 
 def output_folders(study: Study, opts: StudyOptions) -> tuple[pathlib.Path, pathlib.Path]:
@@ -417,6 +471,10 @@ def run_study(opts: StudyOptions) -> dict[str, pathlib.Path]:
     specs = plan_study(study, opts)
     out, records_dir = output_folders(study, opts)
     budget = study.budget if opts.budget is None else opts.budget
+    if study.reuse and not opts.report_only:
+        adopted = adopt_reused_records(specs, study.reuse)
+        if adopted:
+            print(f"study: {adopted} cell(s) copied from identical runs in {', '.join(map(str, study.reuse))}")
     records = run_grid(specs, opts.n_jobs, opts.device, opts.report_only, "study",
                        f", budget {budget:g}, output {out}", opts.backend, opts.ray_address)
     if study.report == "benchmark":
