@@ -17,6 +17,8 @@ n_envs: 50
 # The protocol rows (br_td3-d, maddpg) are exactly Table 1's static runs of the same seeds: their
 # records are copied from there (settings compared key by key) instead of trained twice.
 reuse: [../docs/results/table1]
+# The report adds r(2), d_ev and d_ex per variant beside the paper's Table 1 (sensitivity_paper.png).
+compare: table1
 settings:
   - name: static
     env: CooperativeCollectionStatic-v0

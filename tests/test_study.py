@@ -75,9 +75,13 @@ def _error(argv: list[str], capsys: pytest.CaptureFixture[str]) -> str:
         ({"report": "plot"}, "tiny.yml: 'report' must be one of table, benchmark"),
         ({"budget": 1e-6}, "fewer than eval_every_episodes=2: the run would have no evaluation"),
         ({"reuse": ["no_such_records"]}, "tiny.yml: 'reuse': "),
+        ({"compare": "paper"}, "tiny.yml: 'compare' must be one of table1"),
+        ({"compare": "table1", "settings": [{"name": "s", "env": "Collection3-v0"}]},
+         "tiny.yml: settings[0] (s): 'compare: table1' needs the paper's worlds"),
     ],
     ids=["top-key", "setting-key", "variant-key", "column", "env-key", "learner-key", "value", "env-kwarg", "column-param",
-         "owned-key", "name", "twice", "report", "no-evaluation", "reuse"],
+         "owned-key", "name", "twice", "report", "no-evaluation", "reuse",
+         "compare", "compare-world"],
 )
 def test_bad_study_files_are_one_line_errors(tmp_path: pathlib.Path, capsys, changes, expected):
     path = _study(tmp_path, **changes)

@@ -9,6 +9,8 @@ of Table 1 -- ``br_td3-d``, ``maddpg``, ... -- with optional overrides that chan
     seeds: [0, 1, 2]
     budget: 1.0                 # scale factor on each entry's n_timesteps (1.0: the zoo config's)
     n_envs: 64                  # optional: worlds per run for every cell (default: each entry's)
+    compare: table1             # optional ('table' reports on the protocol's worlds): r(2), d_ev and
+                                # d_ex of each variant beside the paper's Table 1 (zoo/paper_compare.py)
     reuse: [../docs/results/table1]  # optional: records folders of other grids (relative to this
                                 # file's folder); a record there made with exactly a cell's settings
                                 # is copied in instead of training that cell again (adopt_reused_records)
@@ -50,6 +52,7 @@ from sb3_br.algos import ALGOS
 from sb3_br.common.utils import atomic_write
 from sb3_br.zoo.config import RunConfig, load_run_config, make_envs, read_yaml
 from sb3_br.zoo.exp_manager import EVAL_SEED_OFFSET
+from sb3_br.zoo.paper_compare import COMPARES, GOAL_OF_ENV
 from sb3_br.zoo.reproduce import Column, Record, RunSpec, require_evaluations, resolve_column, run_grid
 from sb3_br.zoo.run_summary import (
     RANDOM_FILE,
@@ -64,8 +67,8 @@ from sb3_br.zoo.schema import validate_env_kwargs, validate_hyperparams
 from sb3_br.zoo.utils import ZooError, write_text
 
 REPORTS = ("table", "benchmark", "teams")
-STUDY_KEYS = ("name", "description", "report", "seeds", "budget", "n_envs", "hyperparams", "reuse", "settings",
-              "variants")
+STUDY_KEYS = ("name", "description", "report", "seeds", "budget", "n_envs", "hyperparams", "compare", "reuse",
+              "settings", "variants")
 SETTING_KEYS = ("name", "description", "env", "env_kwargs", "eval_env_kwargs", "hyperparams")
 VARIANT_KEYS = ("name", "description", "algo", "hyperparams", "env_kwargs", "eval_env_kwargs")
 # Hyperparameters a study sets in its own way: the budget scales n_timesteps, n_envs is one key,
@@ -100,6 +103,7 @@ class StudyVariant:
     env_kwargs: dict[str, Any] = field(default_factory=dict)
     eval_env_kwargs: dict[str, Any] = field(default_factory=dict)
     where: str = "variants"
+    base: str = ""  # the column label it varies ('algo'), e.g. br_td3-d
 
 
 @dataclass
@@ -117,6 +121,7 @@ class Study:
     hyperparams: dict[str, Any] = field(default_factory=dict)
     description: str = ""
     reuse: list[pathlib.Path] = field(default_factory=list)
+    compare: str | None = None
 
 
 def _check_keys(data: dict[str, Any], allowed: tuple[str, ...], where: str) -> None:
@@ -186,6 +191,10 @@ def load_study(path: str | pathlib.Path) -> Study:
     missing = [r for r in reuse if not r.is_dir()]
     if missing:
         raise ZooError(f"{where}: 'reuse': {missing[0]} is not a folder (paths are relative to the study file)")
+    compare = data.get("compare")
+    if compare is not None and (report != "table" or compare not in COMPARES):
+        raise ZooError(f"{where}: 'compare' must be one of {', '.join(COMPARES)} in a 'report: table' study, "
+                       f"got {compare!r} (report {report!r})")
     settings = []
     for j, entry in enumerate(_entries(data, "settings", where)):
         at = f"{where}: settings[{j}]"
@@ -195,6 +204,9 @@ def load_study(path: str | pathlib.Path) -> Study:
         env_key = entry.get("env")
         if not isinstance(env_key, str):
             raise ZooError(f"{at}: 'env' must name a zoo env key (e.g. CooperativeCollection-v0), got {env_key!r}")
+        if compare is not None and env_key not in GOAL_OF_ENV:
+            raise ZooError(f"{at}: 'compare: {compare}' needs the paper's worlds ({', '.join(GOAL_OF_ENV)}), "
+                           f"got env {env_key!r}")
         settings.append(StudySetting(setting_name, env_key, _mapping(entry, "env_kwargs", at),
                                      _mapping(entry, "eval_env_kwargs", at), _hyperparams(entry, at), at))
     variants = []
@@ -217,14 +229,15 @@ def load_study(path: str | pathlib.Path) -> Study:
         title = base.title if variant_name == base.label else variant_name
         variants.append(StudyVariant(variant_name, Column(variant_name, base.algo, title, dict(base.params)),
                                      hyperparams, _mapping(entry, "env_kwargs", at),
-                                     _mapping(entry, "eval_env_kwargs", at), at))
+                                     _mapping(entry, "eval_env_kwargs", at), at, base.label))
     for kind, names in (("settings", [s.name for s in settings]), ("variants", [v.name for v in variants])):
         twice = sorted({n for n in names if names.count(n) > 1})
         if twice:
             raise ZooError(f"{where}: {kind}: name {twice[0]!r} is used twice")
     return Study(name=name, path=path, report=report, seeds=list(dict.fromkeys(seeds)), budget=float(budget),
                  settings=settings, variants=variants, n_envs=n_envs, hyperparams=_hyperparams(data, where),
-                 description=str(data.get("description", "")).strip(), reuse=reuse)
+                 description=str(data.get("description", "")).strip(), reuse=reuse,
+                 compare=compare)
 
 
 @dataclass
@@ -501,9 +514,18 @@ def run_study(opts: StudyOptions) -> dict[str, pathlib.Path]:
     else:
         from sb3_br.zoo.stats import learning_curves_figure
 
-        table = write_text(out / f"{study.name}.md", study_table(study, specs, records))
-        figure = learning_curves_figure({r.path: r.summary for r in records.values()}, out / f"{study.name}.png")
-        written = {"table": table, "figure": figure}
+        text = study_table(study, specs, records)
+        written = {}
+        if study.compare == "table1":
+            from sb3_br.zoo.paper_compare import comparison_figure, comparison_table, variant_rows
+
+            rows = variant_rows(specs, records, {v.name: v.base for v in study.variants},
+                                {v.base: resolve_column(v.base).title for v in study.variants})
+            written["paper_figure"] = comparison_figure(rows, out / f"{study.name}_paper.png")
+            text += f"\n{comparison_table(rows)}\n![against the paper]({study.name}_paper.png)\n"
+        written["table"] = write_text(out / f"{study.name}.md", text)
+        written["figure"] = learning_curves_figure({r.path: r.summary for r in records.values()},
+                                                   out / f"{study.name}.png")
     for path in written.values():
         print(f"Wrote {path}")
     return written
