@@ -134,7 +134,7 @@ def comparison_table(rows: Sequence[VariantRow]) -> str:
 
 def comparison_figure(rows: Sequence[VariantRow], path: str | os.PathLike) -> pathlib.Path:
     """Two panels, one line per variant: r(2) per run and d_ex per run (one dot per seed, a bar at the
-    mean), the paper's value of each algorithm as a dashed line over its variants."""
+    mean); over each algorithm's variants the paper's value dashed and the protocol row's mean dotted."""
     import matplotlib.pyplot as plt
 
     from sb3_br.zoo.plots import save_figure  # sets the Agg backend
@@ -150,12 +150,16 @@ def comparison_figure(rows: Sequence[VariantRow], path: str | os.PathLike) -> pa
                 ax.scatter(values, np.full(len(values), y), color=colors[row.title], s=18, alpha=0.7)
                 ax.plot([np.mean(values)] * 2, [y - 0.3, y + 0.3], color=colors[row.title], linewidth=2)
         for title in titles:
-            mine = [(y, r) for y, r in zip(ys, rows) if r.title == title and r.paper is not None]
-            if not mine:
+            mine = [(y, r) for y, r in zip(ys, rows) if r.title == title]
+            low, high = min(y for y, _ in mine) - 0.4, max(y for y, _ in mine) + 0.4
+            protocol = [r for _, r in mine if r.reference is None and r.runs]
+            if protocol:  # where each variant stands against the protocol it changes
+                values = list(protocol[0].r2_by_seed.values()) if metric.startswith("r") else list(protocol[0].d_ex)
+                ax.plot([np.mean(values)] * 2, [low, high], linestyle=":", color=colors[title], alpha=0.6)
+            if mine[0][1].paper is None:
                 continue
             (p_mean, _), _, p_ex = mine[0][1].paper
             value = p_mean if metric.startswith("r") else p_ex / PAPER_RUNS
-            low, high = min(y for y, _ in mine) - 0.4, max(y for y, _ in mine) + 0.4
             ax.plot([value, value], [low, high], linestyle="--", color=colors[title], label=f"paper: {title}")
         if metric.startswith("d"):
             ax.set_xscale("symlog", linthresh=1.0)
@@ -164,6 +168,7 @@ def comparison_figure(rows: Sequence[VariantRow], path: str | os.PathLike) -> pa
     axes[0][0].set_yticks(ys, [f"{r.variant} ({r.setting})" if len({x.setting for x in rows}) > 1 else r.variant
                                for r in rows])
     axes[0][1].legend(loc="lower right", fontsize=8)
-    fig.suptitle("each dot a run, each bar the mean over runs; dashed: the paper's Table 1 (d_ex: its sum / 8)")
+    fig.suptitle("each dot a run, each bar the mean over runs; dotted: the protocol row's mean; "
+                 "dashed: the paper's Table 1 (d_ex: its sum / 8)")
     fig.tight_layout()
     return save_figure(fig, path)
