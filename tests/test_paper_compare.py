@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import pathlib
 
 import numpy as np
@@ -81,4 +80,4 @@ def test_the_shipped_sensitivity_study_compares_with_table1() -> None:
     study = load_study(ROOT / "studies" / "sensitivity.yml")
     assert study.compare == "table1"
     assert {v.base for v in study.variants} == {"br_td3-d", "maddpg"}
-    assert json.loads(json.dumps([str(p) for p in study.reuse]))[0].endswith("docs/results/table1")
+    assert [p.as_posix() for p in study.reuse] == [(ROOT / "docs" / "results" / "table1").as_posix()]
