@@ -161,7 +161,7 @@ def store_run(spec: RunSpec, run: RemoteRun) -> Record:
     if (summary.label, summary.setting, summary.seed) != (spec.column.label, spec.setting, spec.seed):
         raise ZooError(f"{spec.name}: the Ray task on {run.host} returned the record of "
                        f"{summary.label} {summary.setting} seed {summary.seed}")
-    if data.get("settings") != json.loads(json.dumps(spec.settings())):
+    if data.get("settings") != spec.stored_settings():
         raise ZooError(f"{spec.name}: the Ray task on {run.host} recorded other settings than this driver's; "
                        "is sb3-br the same version on every machine of the cluster?")
     partial = spec.path.with_name(f".{spec.path.name}.partial")

@@ -153,6 +153,10 @@ class RunSpec:
         return {"label": self.column.label, "algo": self.cfg.algo, "env_key": self.cfg.env_key, "seed": self.seed,
                 "hyperparams": self.cfg.hyperparams}
 
+    def stored_settings(self) -> dict[str, Any]:
+        """:meth:`settings` as a JSON file holds them (tuples as lists): what a stored record is compared with."""
+        return json.loads(json.dumps(self.settings()))
+
 
 def plan(opts: ReproduceOptions) -> list[RunSpec]:
     """Validate everything and list the grid's runs (nothing is written)."""
@@ -210,7 +214,7 @@ def _differences(stored: Any, wanted: Any, prefix: str = "") -> list[str]:
 
 
 def _check_settings(stored: Any, spec: RunSpec, where: pathlib.Path, hint: str) -> None:
-    wanted = json.loads(json.dumps(spec.settings()))
+    wanted = spec.stored_settings()
     if stored != wanted:
         keys = _differences(stored, wanted) or ["settings"]
         shown = ", ".join(keys[:4]) + (f" and {len(keys) - 4} more" if len(keys) > 4 else "")
@@ -261,7 +265,7 @@ def write_record(spec: RunSpec) -> Record:
     """Record the finished run folder of ``spec`` (npz copy first, summary last, both atomic)."""
     try:
         path = collect_run(spec.path, spec.records, spec.setting, spec.column.label, spec.seed,
-                           settings=json.loads(json.dumps(spec.settings())))
+                           settings=spec.stored_settings())
     except ValueError as exc:
         raise ZooError(f"{spec.name}: cannot record the run: {exc}") from None
     return Record(path, RunSummary.from_json(path))

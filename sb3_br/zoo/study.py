@@ -326,7 +326,7 @@ def adopt_reused_records(specs: list[RunSpec], reuse: list[pathlib.Path]) -> int
     for spec in specs:
         if spec.record_path.is_file():
             continue
-        wanted = json.loads(json.dumps(spec.settings()))
+        wanted = spec.stored_settings()
         for folder in reuse:
             source = summary_path(folder, spec.setting, spec.column.label, spec.seed)
             if not source.is_file():
