@@ -9,7 +9,7 @@ import pytest
 from test_stats import _evaluations
 
 from sb3_br.zoo.config import load_run_config
-from sb3_br.zoo.paper_compare import comparison_figure, comparison_table, paired_difference, variant_rows
+from sb3_br.zoo.paper_compare import comparison_figure, comparison_table, paired_difference, paper_gap, variant_rows
 from sb3_br.zoo.reproduce import COLUMNS, PAPER_TABLE1, Column, Record, RunSpec
 from sb3_br.zoo.run_summary import RunSummary, summary_from_evaluations
 
@@ -60,6 +60,10 @@ def test_rows_read_agent_2_and_pair_the_seeds_with_the_protocol_row(tmp_path: pa
                                      f"{p_mean:.2f} ± {p_std:.2f}".replace("-", "−"), f"{p_ev / 8:.1f}",
                                      f"{p_ex / 8:.1f}"]
     assert cells["br_td3-d.noise_std=0.3"][2:7] == ["2/3", "−2.500 ± 0.000", "+0.400 ± 0.100 (2)", "0.0", "20.0"]
+    # The paper's static br-AC columns sit 0.46 (br-SAC-n: -2.51) to 0.55 (br-TD3-d: -2.42) above MADDPG's -2.97.
+    assert paper_gap("static") == (pytest.approx(0.46), pytest.approx(0.55))
+    assert paper_gap("random") == (pytest.approx(0.30), pytest.approx(0.40))
+    assert "which sit above its MADDPG's by static goals 0.46-0.55)" in table
     figure = comparison_figure(rows, tmp_path / "paper.png")
     assert figure.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
@@ -68,8 +72,10 @@ def test_a_world_outside_the_paper_has_no_paper_cell(tmp_path: pathlib.Path) -> 
     specs = _specs(tmp_path, ["br_td3-d"], [0], "Collection3-v0")
     records = {0: _record(tmp_path, "br_td3-d", 0, -1.0, 0)}
     (row,) = variant_rows(specs, records, {"br_td3-d": "br_td3-d"}, {"br_td3-d": COLUMNS["br_td3-d"].title})
-    assert row.paper is None
-    assert comparison_table([row]).splitlines()[-1].endswith("| — | — | — |")
+    assert row.paper is None and row.goal is None
+    table = comparison_table([row])
+    assert table.splitlines()[-1].endswith("| — | — | — |")
+    assert "MADDPG's by" not in table  # no paper gap to quote off the paper's worlds
 
 
 def test_the_shipped_sensitivity_study_compares_with_table1() -> None:

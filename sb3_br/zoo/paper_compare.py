@@ -35,6 +35,7 @@ class VariantRow:
     :param reference: the protocol row's variant of the same algorithm (``None`` for that row itself)
     :param r2_by_seed: seed -> the run's mean reward per step of agent 2 over its evaluation episodes
     :param r2: every evaluation episode's reward per step of agent 2, all recorded runs together
+    :param goal: the paper's goal setting of the row's world (``random``/``static``), ``None`` off the paper's worlds
     :param paper: ``((mean, std), d_ev, d_ex)`` of the paper's Table 1, or ``None``
     """
 
@@ -47,6 +48,7 @@ class VariantRow:
     r2: np.ndarray
     d_ev: Sequence[int]
     d_ex: Sequence[int]
+    goal: str | None
     paper: tuple[tuple[float, float], int, int] | None
 
     @property
@@ -76,7 +78,7 @@ def variant_rows(specs: Sequence[RunSpec], records: Mapping[int, Record], bases:
             planned=len(indices),
             r2_by_seed={specs[i].seed: float(e.mean()) for i, e in zip(done, episodes) if e.size},
             r2=np.concatenate(episodes) if episodes else np.zeros(0),
-            d_ev=[records[i].summary.d_ev for i in done], d_ex=[records[i].summary.d_ex for i in done],
+            d_ev=[records[i].summary.d_ev for i in done], d_ex=[records[i].summary.d_ex for i in done], goal=goal,
             paper=PAPER_TABLE1.get(goal, {}).get(titles[base]) if goal is not None else None))
     return rows
 
@@ -100,15 +102,25 @@ def _per_run(values: Sequence[int]) -> str:
     return f"{np.mean(values):.1f}" if len(values) else "—"
 
 
+def paper_gap(goal: str) -> tuple[float, float]:
+    """How far the paper's br-AC columns' r(2) sit above its MADDPG's in one goal setting: (least, most)."""
+    cells = PAPER_TABLE1[goal]
+    gaps = [cell[0][0] - cells["MADDPG"][0][0] for title, cell in cells.items() if title.startswith("br-")]
+    return min(gaps), max(gaps)
+
+
 def comparison_table(rows: Sequence[VariantRow]) -> str:
     """The Markdown section: one row per variant, the measured numbers and the paper's beside them."""
     by_name = {(r.setting, r.variant): r for r in rows}
+    goals = sorted({r.goal for r in rows if r.goal is not None})
+    gap = "; ".join(f"{g} goals {lo:.2f}-{hi:.2f}" for g in goals for lo, hi in [paper_gap(g)])
     lines = [
         "## Against the paper's Table 1",
         "",
         "r(2): mean ± std of agent_1's reward per step over every evaluation episode of the recorded runs (as in "
         "`table1.md`). Δ r(2): the change from the protocol row of the same algorithm, seed by seed (mean ± std over "
-        f"the paired seeds; the paper's br-AC columns sit 0.4-0.5 above MADDPG's, higher is toward them). d_ev, d_ex: "
+        "the paired seeds; higher is toward the paper's br-AC columns"
+        + (f", which sit above its MADDPG's by {gap}" if gap else "") + "). d_ev, d_ex: "
         f"successful evaluation / exploration episodes per run (the paper's: its sums over {PAPER_RUNS} runs divided "
         f"by {PAPER_RUNS}).",
         "",
