@@ -30,6 +30,7 @@ import yaml
 import envs
 from sb3_br.algos import ALGOS
 from sb3_br.common.team import TeamAlgorithm
+from sb3_br.zoo.environments import MPE2_PREFIX, known_env_id, make_vec
 from sb3_br.zoo.schema import (
     KWARGS_KEYS,
     ZOO_KEYS,
@@ -62,37 +63,6 @@ def _shipped_configs() -> Traversable:
 
 CONFIG_DIR = _shipped_configs()
 DEFAULT_KEY = "default"
-MPE2_PREFIX = "mpe2:"
-
-
-def _mpe2_module(env_id: str) -> Any:
-    """mpe2's module of ``mpe2:<name>`` (e.g. ``simple_spread_v3``), or ``None`` when there is none."""
-    name = env_id[len(MPE2_PREFIX):]
-    if not name.isidentifier():
-        return None
-    try:
-        module = importlib.import_module(f"mpe2.{name}")
-    except ImportError:
-        return None
-    return module if hasattr(module, "parallel_env") else None
-
-
-def known_env_id(env_id: Any) -> bool:
-    """Whether ``env_id`` is a project env id (``envs.ENV_IDS``) or ``mpe2:<name>`` of an installed mpe2 env."""
-    if env_id in envs.ENV_IDS:
-        return True
-    return isinstance(env_id, str) and env_id.startswith(MPE2_PREFIX) and _mpe2_module(env_id) is not None
-
-
-def make_vec(env_id: str, n_envs: int, kwargs: dict[str, Any]) -> Any:
-    """``n_envs`` worlds of ``env_id``: ``envs.make_vec``, or for ``mpe2:<name>`` its parallel env with
-    continuous actions, copied through SuperSuit by :class:`~sb3_br.common.vec_env.MultiAgentVecEnv`."""
-    if env_id.startswith(MPE2_PREFIX):
-        from sb3_br.common.vec_env import MultiAgentVecEnv
-
-        module = _mpe2_module(env_id)
-        return MultiAgentVecEnv(lambda: module.parallel_env(continuous_actions=True, **kwargs), n_envs)
-    return envs.make_vec(env_id, n_envs, **kwargs)
 
 # ---------------------------------------------------------------------------- run configuration
 @dataclass

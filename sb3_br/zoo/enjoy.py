@@ -15,8 +15,8 @@ from typing import Any
 import numpy as np
 import yaml
 
-import envs
 from sb3_br.zoo.config import check_algo
+from sb3_br.zoo.environments import episode_limit, make_env
 from sb3_br.zoo.schema import validate_env_kwargs
 from sb3_br.zoo.utils import ZooError, get_latest_run_id
 
@@ -85,7 +85,10 @@ def enjoy(opts: EnjoyOptions) -> list[dict[str, Any]]:
         kwargs.update(opts.env_kwargs)
     if opts.n_timesteps < 1:
         raise ZooError(f"-n/--n-timesteps must be at least 1, got {opts.n_timesteps}")
-    env = envs.make(env_id, render_mode="rgb_array" if opts.gif else None, **kwargs)
+    try:  # the same builder as train's (particle worlds and mpe2:<name>)
+        env = make_env(env_id, render_mode="rgb_array" if opts.gif else None, **kwargs)
+    except (TypeError, ValueError) as exc:
+        raise ZooError(f"cannot build {env_id} with {run / opts.env / 'env_kwargs.yml'}: {exc}") from None
     try:
         model = algo_cls.load(path, device=opts.device)
     except ValueError as exc:  # not a team file, a damaged one, another algorithm's: one line, exit 2
@@ -100,9 +103,11 @@ def enjoy(opts: EnjoyOptions) -> list[dict[str, Any]]:
         frames.append(env.render())
     returns = dict.fromkeys(env.possible_agents, 0.0)
     length = 0
+    last = dict(obs)  # an agent that left the episode early keeps its last observation (it is not asked to act)
     for _ in range(opts.n_timesteps):
-        actions, _ = model.predict(obs, deterministic=not opts.stochastic)
-        obs, rewards, terms, truncs, infos = env.step(actions)
+        last.update(obs)
+        actions, _ = model.predict(last, deterministic=not opts.stochastic)
+        obs, rewards, terms, truncs, infos = env.step({agent: actions[agent] for agent in env.agents})
         if opts.gif:
             frames.append(env.render())
         length += 1
@@ -117,6 +122,7 @@ def enjoy(opts: EnjoyOptions) -> list[dict[str, Any]]:
             print(f"Episode {episode['episode']}: length {length}, success {success}, "
                   f"return {per_agent}, reward/step {episode['reward_per_step']:.3f}")
             obs, _ = env.reset()
+            last = dict(obs)
             returns = dict.fromkeys(env.possible_agents, 0.0)
             length = 0
     if episodes:
@@ -124,7 +130,7 @@ def enjoy(opts: EnjoyOptions) -> list[dict[str, Any]]:
         mean_rps = np.mean([e["reward_per_step"] for e in episodes])
         print(f"{len(episodes)} episodes: success rate {rate:.0%}, mean reward/step {mean_rps:.3f}")
     else:
-        print(f"No episode finished within {opts.n_timesteps} steps (episode length {env.max_cycles}).")
+        print(f"No episode finished within {opts.n_timesteps} steps (episode length {episode_limit(env)}).")
     if opts.gif:
         from envs.render import save_gif
 
