@@ -1,12 +1,19 @@
-# Ablation of br-TD3-d on the benchmark's 3-agent setting (zoo entry Collection3-v0), 5 seeds:
+# Ablation of br-TD3-d on the benchmark's 3-agent setting (zoo entry Collection3-v0), 10 seeds:
 # as it is; without the native cost critic (use_native_critic: false); without the best response
-# (use_best_response: false); and ITD3, independent learners with neither.
+# (use_best_response: false); and ITD3, independent learners with neither. Every variant is compared
+# with br_td3-d seed by seed (the report's paired section).
 #
 #   sb3-br study --config studies/ablation.yml --records docs/results/ablation --n-jobs 2
 name: ablation
 report: table
-seeds: [0, 1, 2, 3, 4]
+seeds: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9]
 budget: 1.0
+reference: br_td3-d
+# Evaluation sized to rank algorithms (issue "studies that can tell two algorithms apart"): 50 greedy
+# episodes per evaluation point on 50 batched worlds, and the final model on 200 episodes of fresh worlds.
+eval_episodes: 50
+eval_worlds: 50
+final_eval_episodes: 200
 settings:
   - {name: collection3, env: Collection3-v0}
 variants:

@@ -1,4 +1,4 @@
-# The benchmark: all 8 algorithms on three cooperative settings, 5 seeds each, the same budget
+# The benchmark: all 8 algorithms on three cooperative settings, 8 seeds each, the same budget
 # for every algorithm and the hyperparameters of the zoo configs (zoo_configs/{algo}.yml, entries
 # EasyCollection-v0, Collection3-v0 and SimpleSpread-v3: the same learner settings in every file).
 # The report is rliable's (interquartile mean with stratified-bootstrap intervals, performance
@@ -7,8 +7,16 @@
 #   sb3-br study --config studies/benchmark.yml --records docs/results/benchmark --n-jobs 2
 name: benchmark
 report: benchmark
-seeds: [0, 1, 2, 3, 4]
+seeds: [0, 1, 2, 3, 4, 5, 6, 7]
 budget: 1.0
+reference: br_td3-d
+# br_td3-d's and itd3's collection3 runs are the ablation's (the same cells): copied, not trained again.
+reuse: [../docs/results/ablation]
+# Evaluation sized to rank algorithms (issue "studies that can tell two algorithms apart"): 50 greedy
+# episodes per evaluation point on 50 batched worlds, and the final model on 200 episodes of fresh worlds.
+eval_episodes: 50
+eval_worlds: 50
+final_eval_episodes: 200
 settings:
   # The easy preset of sb3_br/presets.py: 2 agents, fixed goals, goal radius 0.15.
   - {name: easy, env: EasyCollection-v0}

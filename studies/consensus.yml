@@ -1,14 +1,22 @@
 # Shared best-response predictions (the paper's §6.2, Eq. 20; docs/algorithms.md, "Shared
 # best-response predictions") on the benchmark's 3-agent cooperative setting (zoo entry
-# Collection3-v0, as studies/ablation.yml), 5 seeds: br-TD3-d as it is (br_consensus 0, fully
+# Collection3-v0, as studies/ablation.yml), 10 seeds: br-TD3-d as it is (br_consensus 0, fully
 # decentralized) and with br_consensus 1 (the weight Eq. 20 gives its KL term). The report: the
 # team's final return, mean and 95% interval over seeds.
 #
 #   sb3-br study --config studies/consensus.yml --records docs/results/consensus --n-jobs 2
 name: consensus
 report: teams
-seeds: [0, 1, 2, 3, 4]
+seeds: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9]
 budget: 1.0
+reference: br_td3-d
+# br_td3-d's runs are the ablation's (the same cells): copied, not trained again.
+reuse: [../docs/results/ablation]
+# Evaluation sized to rank algorithms (issue "studies that can tell two algorithms apart"): 50 greedy
+# episodes per evaluation point on 50 batched worlds, and the final model on 200 episodes of fresh worlds.
+eval_episodes: 50
+eval_worlds: 50
+final_eval_episodes: 200
 settings:
   - {name: collection3, env: Collection3-v0}
 variants:

@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback, EventCallback
 
-from sb3_br.common.evaluation import TeamEvaluation, evaluate_team_batched
+from sb3_br.common.evaluation import TeamEvaluation, evaluate_team_batched, evaluate_team_spread
 from sb3_br.common.utils import atomic_write
 from sb3_br.common.vec_env import MultiAgentVecEnv, as_team_env
 
@@ -42,6 +42,11 @@ class TeamEvalCallback(EventCallback):
     :param eval_seed: evaluation e (0-based) resets its world with seed ``eval_seed + e``, so each
         one sees new starts (and new goals when they are random) and the result of an evaluation
         does not depend on how many were played together (``None``: unseeded)
+    :param eval_worlds: ``1`` (default): each evaluation plays its episodes one after another in
+        one world (the paper's protocol, where several due evaluations share the batch side by
+        side); ``> 1``: each evaluation spreads its episodes over every world of the evaluation env
+        (:func:`~sb3_br.common.evaluation.evaluate_team_spread`, the studies' 50 episodes on 50
+        worlds), due evaluations one after another
     :param verbose: 1 prints one line per evaluation
 
     ``evaluations.npz`` holds ``timesteps`` (E,), ``results`` (E, n_eval_episodes, N) return of
@@ -49,7 +54,9 @@ class TeamEvalCallback(EventCallback):
     (E, n_eval_episodes, N) each agent's own length (shorter for one that finished early), ``episodes`` (E,) the
     exploration-episode count each evaluation fell due at, ``d_ex`` (E,) successful exploration
     episodes up to that count, ``d_ev`` (E,) successful evaluation episodes so far, and ``agents``
-    (N,) names.
+    (N,) names. After :meth:`final_evaluation`, it also holds ``final_results`` (F, N),
+    ``final_ep_lengths`` and ``final_successes`` (F,), ``final_agent_ep_lengths`` (F, N) and
+    ``final_seed`` (): the final model's F episodes on worlds no evaluation during training saw.
 
     With an ``envs.make_vec`` evaluation env of M worlds, up to M due evaluations are played at
     once (``evaluate_team_batched``); give it ``ceil(B / k)`` worlds for B training worlds.
@@ -68,6 +75,7 @@ class TeamEvalCallback(EventCallback):
         deterministic: bool = True,
         eval_seed: int | None = None,
         verbose: int = 1,
+        eval_worlds: int = 1,
     ) -> None:
         super().__init__(callback_after_eval, verbose=verbose)
         if n_eval_episodes < 1:
@@ -77,6 +85,11 @@ class TeamEvalCallback(EventCallback):
             callback_on_new_best.parent = self
         self.eval_env: MultiAgentVecEnv = as_team_env(eval_env)
         self.n_eval_episodes = int(n_eval_episodes)
+        if eval_worlds < 1:
+            raise ValueError(f"eval_worlds must be at least 1, got {eval_worlds}.")
+        self.eval_worlds = int(eval_worlds)
+        self.final: TeamEvaluation | None = None
+        self.final_seed: int | None = None
         self.eval_freq = int(eval_freq)
         self.eval_every_episodes = int(eval_every_episodes)
         self.log_path = None if log_path is None else os.fspath(log_path)
@@ -173,7 +186,12 @@ class TeamEvalCallback(EventCallback):
         """Play the evaluations ``due`` (exploration-episode count and ``d_ex`` at which each fell
         due) together, then record them one by one, in order; False stops training."""
         seeds = [self.evaluation_seed(self.n_evaluations + j) for j in range(len(due))]
-        results = evaluate_team_batched(self.model, self.eval_env, seeds, self.n_eval_episodes, self.deterministic)
+        if self.eval_worlds > 1:
+            results = [evaluate_team_spread(self.model, self.eval_env, s, self.n_eval_episodes, self.deterministic)
+                       for s in seeds]
+        else:
+            results = evaluate_team_batched(self.model, self.eval_env, seeds, self.n_eval_episodes,
+                                            self.deterministic)
         continue_training, improved = True, False
         for (episodes, d_ex), result in zip(due, results):
             new_best, continue_training = self._record(result, episodes, d_ex)
@@ -238,10 +256,37 @@ class TeamEvalCallback(EventCallback):
         """Hook after each recorded evaluation (the Optuna callback reports and prunes here)."""
         return True
 
+    def final_evaluation(self, n_episodes: int, seed: int | None) -> TeamEvaluation:
+        """Evaluate the model as it is now (the run's final model) with ``n_episodes`` greedy episodes
+        spread over the evaluation env's worlds, on worlds of their own stream (``stream=1`` of
+        :func:`~sb3_br.common.evaluation.world_seeds`: none of the training-time evaluations' worlds),
+        keep it as :attr:`final` and add it to ``evaluations.npz``.
+
+        A run is ranked by this one large sample of its final model rather than by its last few
+        small evaluations, whose noise is as large as the differences between algorithms.
+        """
+        result = evaluate_team_spread(self.model, self.eval_env, seed, n_episodes, self.deterministic, stream=1)
+        self.final, self.final_seed = result, seed
+        if self.verbose >= 1:
+            print(f"Final evaluation ({n_episodes} episodes): {result.summary()}")
+        if self.log_path is not None:
+            self._write_evaluations()
+        return result
+
     def evaluations(self) -> dict[str, np.ndarray]:
         """The evaluation history as the arrays written to ``evaluations.npz``."""
         h = self._history
         n_agents = self.eval_env.n_agents
+        final = {}
+        if self.final is not None:
+            assert self.final.agent_lengths is not None
+            final = {
+                "final_results": np.asarray(self.final.episode_rewards, dtype=np.float64).reshape(-1, n_agents),
+                "final_ep_lengths": np.asarray(self.final.episode_lengths, dtype=np.int64),
+                "final_successes": np.asarray(self.final.successes, dtype=bool),
+                "final_agent_ep_lengths": np.asarray(self.final.agent_lengths, dtype=np.int64).reshape(-1, n_agents),
+                "final_seed": np.asarray(-1 if self.final_seed is None else self.final_seed, dtype=np.int64),
+            }
         return {
             "timesteps": np.asarray(h["timesteps"], dtype=np.int64),
             "results": np.asarray(h["results"], dtype=np.float64).reshape(-1, self.n_eval_episodes, n_agents),
@@ -254,6 +299,7 @@ class TeamEvalCallback(EventCallback):
             "d_ex": np.asarray(h["d_ex"], dtype=np.int64),
             "d_ev": np.asarray(h["d_ev"], dtype=np.int64),
             "agents": np.asarray(list(self.eval_env.agents), dtype=str),
+            **final,
         }
 
     def _write_evaluations(self) -> None:

@@ -108,7 +108,7 @@ def evaluate_team(
     env: Any,
     n_eval_episodes: int = 10,
     deterministic: bool = True,
-    seed: int | None = None,
+    seed: int | Sequence[int] | None = None,
 ) -> TeamEvaluation:
     """Play ``n_eval_episodes`` episodes and collect per-agent returns, lengths and successes.
 
@@ -153,6 +153,47 @@ def evaluate_team(
         agents=list(team_env.agents),
         agent_lengths=np.asarray(agent_lengths, dtype=np.int64).reshape(-1, team_env.n_agents),
     )
+
+
+def world_seeds(seed: int, n_worlds: int, stream: int = 0) -> list[int]:
+    """``n_worlds`` reset seeds for one evaluation spread over ``n_worlds`` worlds.
+
+    Drawn from ``SeedSequence([seed, stream])``: evaluation ``seed`` of one stream (``stream`` 0: the
+    evaluations during training, 1: the final evaluation) never reuses another one's worlds, however
+    many worlds each plays on, and the same run seed gives every algorithm the same worlds (the
+    paired comparisons of a study rest on that).
+    """
+    if n_worlds < 1:
+        raise ValueError(f"n_worlds must be at least 1, got {n_worlds}.")
+    state = np.random.SeedSequence([int(seed), int(stream)]).generate_state(n_worlds, dtype=np.uint32)
+    return [int(s) for s in state]
+
+
+def evaluate_team_spread(
+    model: TeamPolicy,
+    env: Any,
+    seed: int | None,
+    n_eval_episodes: int,
+    deterministic: bool = True,
+    stream: int = 0,
+) -> TeamEvaluation:
+    """One evaluation of ``n_eval_episodes`` episodes played side by side on every world of ``env``.
+
+    World b plays its share of the episodes (:func:`evaluate_team`), each world reset with its own
+    seed from :func:`world_seeds`; an env that cannot seed its worlds one by one is reset with
+    ``seed`` itself. 50 episodes on 50 batched worlds cost about as much wall time as one.
+
+    :param seed: the evaluation's seed (``None``: unseeded)
+    :param stream: which stream of worlds (:func:`world_seeds`)
+    """
+    if n_eval_episodes < 1:
+        raise ValueError(f"n_eval_episodes must be at least 1, got {n_eval_episodes}.")
+    team_env = as_team_env(env)
+    per_world = bool(getattr(team_env.source, "accepts_world_seeds", False))
+    reset_seed: Any = seed
+    if seed is not None and per_world:
+        reset_seed = world_seeds(seed, team_env.num_envs, stream)
+    return evaluate_team(model, team_env, n_eval_episodes, deterministic, seed=reset_seed)
 
 
 def evaluate_team_batched(

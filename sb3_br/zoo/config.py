@@ -11,7 +11,7 @@ actions through :class:`~sb3_br.common.vec_env.MultiAgentVecEnv` (``n_envs`` cop
 Besides the algorithm's own keyword arguments (read off its class and its learner class), an
 entry may hold the zoo's keys: ``n_timesteps``, ``policy``, ``n_envs``, ``noise_type``,
 ``noise_std``, ``env_kwargs``, ``eval_env_kwargs`` (applied over ``env_kwargs`` for the
-evaluation env), ``eval_every_episodes``, ``eval_episodes`` and, in variants, ``env_id``.
+evaluation env), ``eval_every_episodes``, ``eval_episodes``, ``eval_worlds``, ``final_eval_episodes`` and, in variants, ``env_id``.
 Any other key, or a value of the wrong type, is an error naming the key and where it came from.
 """
 

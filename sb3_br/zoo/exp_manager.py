@@ -37,6 +37,9 @@ from sb3_br.zoo.utils import create_run_folder, redact, write_text, write_yaml
 # The evaluation env's seed is the run's seed plus this: never one of the training worlds' seeds
 # (world b of the training batch is seeded seed + b).
 EVAL_SEED_OFFSET = 10_000
+# The final evaluation's seed is the run's seed plus this, on a stream of worlds of its own
+# (evaluation.world_seeds): the final model meets worlds no evaluation during training saw.
+FINAL_EVAL_SEED_OFFSET = 20_000
 # rl-zoo's default evaluation period when the config sets no episode schedule.
 DEFAULT_EVAL_FREQ = 25_000
 
@@ -82,11 +85,15 @@ class TrainOptions:
 
 @dataclass
 class EvalSchedule:
-    """When and how a run evaluates: timesteps between evaluations, every k episodes, episodes each."""
+    """When and how a run evaluates: timesteps between evaluations, every k episodes, episodes each,
+    the worlds each evaluation spreads over (1: one world, the paper's protocol) and the episodes of
+    the final model's evaluation (0: none)."""
 
     eval_freq: int
     eval_every_episodes: int
     n_eval_episodes: int
+    eval_worlds: int = 1
+    final_eval_episodes: int = 0
 
     @property
     def enabled(self) -> bool:
@@ -98,14 +105,15 @@ def eval_schedule(cfg: RunConfig, opts: TrainOptions) -> EvalSchedule:
     """Combine the config's protocol (every k-th episode) with rl-zoo's ``--eval-freq``."""
     hp = cfg.hyperparams
     episodes = int(opts.eval_episodes or hp.get("eval_episodes", 5))
+    worlds, final = int(hp.get("eval_worlds", 1)), int(hp.get("final_eval_episodes", 0))
     if opts.eval_freq is not None and opts.eval_freq <= 0:
-        return EvalSchedule(0, 0, episodes)
+        return EvalSchedule(0, 0, episodes, worlds, 0)
     every = opts.eval_every_episodes
     if every is None:
         # An explicit --eval-freq replaces the config's episode schedule (rl-zoo semantics).
         every = 0 if opts.eval_freq is not None else int(hp.get("eval_every_episodes", 0))
     freq = opts.eval_freq if opts.eval_freq is not None else (0 if every > 0 else DEFAULT_EVAL_FREQ)
-    return EvalSchedule(int(freq), int(every), episodes)
+    return EvalSchedule(int(freq), int(every), episodes, worlds, final)
 
 
 @dataclass
@@ -155,10 +163,15 @@ class ExperimentManager:
     def n_eval_envs(self) -> int:
         """Worlds of the evaluation env: enough to play side by side every evaluation that can fall
         due in one step (B training worlds end at most B episodes at once, crossing at most
-        ``ceil(B / k)`` multiples of ``eval_every_episodes``); external envs, which cannot seed
+        ``ceil(B / k)`` multiples of ``eval_every_episodes``), or ``eval_worlds`` when each
+        evaluation spreads its episodes over that many worlds; external envs, which cannot seed
         their copies one by one, evaluate one after another in one world."""
         every, n_envs = self.schedule.eval_every_episodes, int(self.cfg.n_envs)
-        if every <= 0 or ":" in str(self.cfg.env_id):
+        if ":" in str(self.cfg.env_id):
+            return self.opts.n_eval_envs
+        if self.schedule.eval_worlds > 1:
+            return max(self.opts.n_eval_envs, self.schedule.eval_worlds)
+        if every <= 0:
             return self.opts.n_eval_envs
         return max(self.opts.n_eval_envs, -(-n_envs // every))
 
@@ -207,6 +220,7 @@ class ExperimentManager:
                 deterministic=True,
                 eval_seed=self.seed + EVAL_SEED_OFFSET,
                 verbose=self.opts.verbose,
+                eval_worlds=self.schedule.eval_worlds,
             )
             callbacks.append(eval_callback)
         return callbacks, eval_callback
@@ -225,6 +239,8 @@ class ExperimentManager:
             model.learn(self.cfg.n_timesteps, callback=callbacks, **kwargs)
         except KeyboardInterrupt:
             print("Interrupted: saving the model as it is.")
+        if eval_callback is not None and self.schedule.final_eval_episodes > 0:
+            eval_callback.final_evaluation(self.schedule.final_eval_episodes, self.seed + FINAL_EVAL_SEED_OFFSET)
         model.save(self.save_path / self.cfg.env_key)
         if self.opts.verbose >= 1:
             print(f"Saved {self.save_path / (self.cfg.env_key + '.zip')}")

@@ -30,7 +30,8 @@ except ImportError:
     from sb3_br.common.save_load import atomic_write
 
 # One greedy evaluation is a handful of episodes of one policy snapshot: its success rate and return
-# jump from one evaluation to the next, so a run's final score is the mean of its last K.
+# jump from one evaluation to the next, so a run without a final evaluation is scored by the mean of
+# its last K (the studies evaluate the final model on 200 episodes instead: final_eval_episodes).
 FINAL_K = 5
 RANDOM_FILE = "random.json"
 SUMMARY_FORMAT = 1
@@ -45,17 +46,28 @@ class RunSummary:
     :param label: algorithm label (``br_td3-d``, ``maddpg``, ...)
     :param setting: the benchmark setting (rliable's task)
     :param seed: the run's seed (rliable's run)
-    :param success_rate: final greedy success rate: mean over the last ``final_k`` evaluations
-    :param team_return: final team return: mean episode return over agents, episodes and the last ``final_k`` evaluations
+    :param success_rate: final greedy success rate: over the final evaluation's episodes where the
+        run has one (``final_episodes > 0``), else the mean over the last ``final_k`` evaluations
+    :param team_return: final team return (mean episode return over agents and episodes), from the
+        same episodes as ``success_rate``
     :param d_ev: successful evaluation episodes over the whole run (Table 1's d_ev)
     :param d_ex: successful exploration episodes over the whole run (Table 1's d_ex)
     :param agents: agent names, in the order of ``agent_returns``
-    :param agent_returns: each agent's mean episode return over the last ``final_k`` evaluations
+    :param agent_returns: each agent's mean episode return, from the same episodes as ``success_rate``
     :param wall_time_s: training wall time, ``None`` when unknown
     :param n_timesteps: timesteps trained
     :param final_k: evaluations averaged for the final numbers (``FINAL_K`` or fewer when the run has fewer)
     :param n_evaluations: evaluations of the run
     :param evaluations: path of the run's ``evaluations.npz`` relative to the summary's folder, or ``None``
+    :param final_episodes: episodes of the final model's evaluation (0: the run had none, and the
+        final numbers are the last ``final_k`` evaluations')
+    :param eval_episodes: greedy episodes per evaluation point during training
+    :param auc_success: area under the success-rate curve over the run, divided by its length
+        (:func:`area_under_curve`: the time-weighted mean success rate); ``None`` in old records
+    :param auc_return: the same for the team-return curve
+    :param last_k_success: the mean success rate of the last ``final_k`` evaluations (the old final score,
+        kept to compare with)
+    :param last_k_return: the same for the team return
     """
 
     label: str
@@ -72,6 +84,17 @@ class RunSummary:
     final_k: int
     n_evaluations: int
     evaluations: str | None = None
+    final_episodes: int = 0
+    eval_episodes: int | None = None
+    auc_success: float | None = None
+    auc_return: float | None = None
+    last_k_success: float | None = None
+    last_k_return: float | None = None
+
+    @property
+    def has_final_evaluation(self) -> bool:
+        """Whether the final numbers come from an evaluation of the final model (the studies' 200 episodes)."""
+        return self.final_episodes > 0
 
     def to_dict(self) -> dict[str, Any]:
         """Plain JSON types; the per-agent returns as ``{agent: return}``."""
@@ -108,6 +131,12 @@ class RunSummary:
                 wall_time_s=None if data["wall_time_s"] is None else float(data["wall_time_s"]),
                 n_timesteps=int(data["n_timesteps"]), final_k=int(data["final_k"]),
                 n_evaluations=int(data["n_evaluations"]), evaluations=data["evaluations"],
+                final_episodes=int(data.get("final_episodes", 0)),
+                eval_episodes=_optional(data.get("eval_episodes"), int),
+                auc_success=_optional(data.get("auc_success"), float),
+                auc_return=_optional(data.get("auc_return"), float),
+                last_k_success=_optional(data.get("last_k_success"), float),
+                last_k_return=_optional(data.get("last_k_return"), float),
             )
         except (TypeError, ValueError) as e:
             raise ValueError(f"{source}: {e}") from e
@@ -122,6 +151,31 @@ class RunSummary:
         return None if self.evaluations is None else pathlib.Path(summary_path).parent / self.evaluations
 
 
+def _optional(value: Any, kind: type) -> Any:
+    """``kind(value)``, or ``None`` for a key an older record does not have."""
+    return None if value is None else kind(value)
+
+
+def area_under_curve(timesteps: np.ndarray, values: np.ndarray, n_timesteps: int) -> float:
+    """The area under an evaluation curve over a run of ``n_timesteps``, divided by ``n_timesteps``.
+
+    The curve is linear between evaluation points (trapezoids) and held at its first value from
+    timestep 0 and at its last value up to ``n_timesteps``, so the result is the time-weighted
+    mean of the curve over the whole run: a run that learns early scores higher than one that
+    reaches the same final value late, and one noisy point weighs only its share of the run.
+    """
+    t = np.asarray(timesteps, dtype=np.float64)
+    y = np.asarray(values, dtype=np.float64)
+    if t.size == 0 or t.shape != y.shape:
+        raise ValueError(f"area_under_curve needs as many values as timesteps (>= 1), got {t.shape} and {y.shape}")
+    end = max(float(n_timesteps), float(t[-1]))
+    if end <= 0:
+        return float(y.mean())
+    t = np.concatenate([[0.0], t, [end]])
+    y = np.concatenate([[y[0]], y, [y[-1]]])
+    return float(np.sum((t[1:] - t[:-1]) * (y[1:] + y[:-1]) / 2.0) / end)
+
+
 def summary_path(results: str | os.PathLike, setting: str, label: str, seed: int) -> pathlib.Path:
     """The summary file of one run: ``{results}/{setting}/{label}/seed_{seed}.json``."""
     return pathlib.Path(results, setting, label, f"seed_{seed}.json")
@@ -134,10 +188,13 @@ def summary_from_evaluations(
 ) -> RunSummary:
     """Reduce a run's evaluation history (``TeamEvalCallback.evaluations()``) to its summary.
 
-    The final success rate and returns are means over the last ``final_k`` evaluations (all of them
-    when there are fewer): a single greedy evaluation is a few episodes of one snapshot and too noisy
-    to rank runs by. ``d_ev``, ``d_ex`` and ``n_timesteps`` default to the values at the last
-    evaluation; pass the run's final counts (its ``done.json``) when training went on after it.
+    The final success rate and returns come from the final model's evaluation where the npz holds
+    one (``final_results``, ``TeamEvalCallback.final_evaluation``), else they are means over the last
+    ``final_k`` evaluations (all of them when there are fewer): a single greedy evaluation is a few
+    episodes of one snapshot and too noisy to rank runs by. The areas under the success and return
+    curves (:func:`area_under_curve`) use every evaluation point. ``d_ev``, ``d_ex`` and
+    ``n_timesteps`` default to the values at the last evaluation; pass the run's final counts (its
+    ``done.json``) when training went on after it.
 
     :param evaluations: an ``evaluations.npz`` or its arrays
     :param evaluations_file: the npz path relative to the summary, stored as is
@@ -165,14 +222,34 @@ def summary_from_evaluations(
     if len(agents) != n_agents:
         raise ValueError(f"evaluations of {label} {setting} seed {seed}: key 'agents' names {len(agents)} agents, "
                          f"'results' has {n_agents}")
+    run_length = int(ev["timesteps"][-1]) if n_timesteps is None else int(n_timesteps)
+    timesteps = np.asarray(ev["timesteps"], dtype=np.float64)
+    last_success, last_return = float(successes[-k:].mean()), float(results[-k:].mean())
+    success, team_return = last_success, last_return
+    agent_returns = results[-k:].mean(axis=(0, 1))
+    final_episodes = 0
+    if "final_results" in ev:
+        final = np.asarray(ev["final_results"], dtype=np.float64)
+        final_success = np.asarray(ev["final_successes"], dtype=np.float64)
+        if final.ndim != 2 or final.shape[1] != n_agents or len(final_success) != len(final) or not len(final):
+            raise ValueError(f"evaluations of {label} {setting} seed {seed}: key 'final_results' must be "
+                             f"(episodes >= 1, {n_agents}) beside as many 'final_successes', got {final.shape} "
+                             f"and {final_success.shape}")
+        final_episodes = len(final)
+        success, team_return = float(final_success.mean()), float(final.mean())
+        agent_returns = final.mean(axis=0)
     return RunSummary(
         label=label, setting=setting, seed=int(seed),
-        success_rate=float(successes[-k:].mean()), team_return=float(results[-k:].mean()),
+        success_rate=success, team_return=team_return,
         d_ev=int(ev["d_ev"][-1]) if d_ev is None else int(d_ev),
         d_ex=int(ev["d_ex"][-1]) if d_ex is None else int(d_ex),
-        agents=agents, agent_returns=tuple(float(r) for r in results[-k:].mean(axis=(0, 1))),
-        wall_time_s=wall_time_s, n_timesteps=int(ev["timesteps"][-1]) if n_timesteps is None else int(n_timesteps),
+        agents=agents, agent_returns=tuple(float(r) for r in agent_returns),
+        wall_time_s=wall_time_s, n_timesteps=run_length,
         final_k=k, n_evaluations=n_evals, evaluations=evaluations_file,
+        final_episodes=final_episodes, eval_episodes=int(results.shape[1]),
+        auc_success=area_under_curve(timesteps, successes.mean(axis=1), run_length),
+        auc_return=area_under_curve(timesteps, results.mean(axis=(1, 2)), run_length),
+        last_k_success=last_success, last_k_return=last_return,
     )
 
 

@@ -155,6 +155,8 @@ ZOO_KEYS: dict[str, Check] = {
     "eval_env_kwargs": _mapping,
     "eval_every_episodes": _in(0, integer=True),  # 0: no evaluation by episodes
     "eval_episodes": _pos_int,
+    "eval_worlds": _pos_int,  # worlds each evaluation spreads its episodes over (1: one world, the protocol)
+    "final_eval_episodes": _in(0, integer=True),  # the final model's evaluation (0: none)
     "env_id": _str,
 }
 

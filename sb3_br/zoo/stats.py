@@ -366,21 +366,29 @@ def learning_curves_figure(runs: Mapping[pathlib.Path, RunSummary], path: str | 
 
 
 def benchmark_report(runs: Mapping[pathlib.Path, RunSummary], random_returns: Mapping[str, float],
-                     reps: int = BOOTSTRAP_REPS, seed: int = BOOTSTRAP_SEED, no_success: Collection[str] = ()) -> str:
+                     reps: int = BOOTSTRAP_REPS, seed: int = BOOTSTRAP_SEED, no_success: Collection[str] = (),
+                     extra: str = "") -> str:
     """``benchmark.md``: the headline table, the normalization, the d_ev / d_ex sums and the figures.
 
     :param no_success: settings whose env reports no success (see :func:`benchmark_table`)
+    :param extra: Markdown put before the figures (a study's paired comparisons)
     """
     summaries = list(runs.values())
     if not summaries:
         raise ValueError("no run summary to aggregate")
     bounds = normalization_bounds(summaries, random_returns)
     final_ks = sorted({s.final_k for s in summaries})
+    finals = sorted({s.final_episodes for s in summaries})
+    if all(f > 0 for f in finals):
+        scored = (f"Each run's final score comes from its final model's evaluation of "
+                  f"{'/'.join(map(str, finals))} greedy episodes on fresh worlds.")
+    else:
+        scored = f"Each run's final score is the mean of its last {', '.join(map(str, final_ks))} greedy evaluations."
     lines = [
         "# Benchmark",
         "",
         f"{len(summaries)} runs: {len(ordered_labels(summaries))} algorithms x {len(bounds)} settings x seeds. "
-        f"Each run's final score is the mean of its last {', '.join(map(str, final_ks))} greedy evaluations. "
+        f"{scored} "
         "Each cell: interquartile mean (IQM, rliable) over runs x settings, [95% stratified-bootstrap percentile "
         f"interval, {reps} reps, seed {seed}]. '—': no run, or (for 'all') not the same number of runs in every "
         "setting.",
@@ -402,6 +410,7 @@ def benchmark_report(runs: Mapping[pathlib.Path, RunSummary], random_returns: Ma
         "## Cost (median wall time of a run, two runs side by side on 2 cores)",
         "",
         wall_table(summaries),
+        *([extra] if extra else []),
         "## Figures",
         "",
         "![performance profiles](performance_profile.png)",
@@ -415,7 +424,7 @@ def benchmark_report(runs: Mapping[pathlib.Path, RunSummary], random_returns: Ma
 def write_benchmark_report(summary_folder: str | os.PathLike, out_folder: str | os.PathLike,
                            random_returns: Mapping[str, float] | None = None, reps: int = BOOTSTRAP_REPS,
                            seed: int = BOOTSTRAP_SEED, runs: Mapping[pathlib.Path, RunSummary] | None = None,
-                           no_success: Collection[str] | None = None) -> dict[str, pathlib.Path]:
+                           no_success: Collection[str] | None = None, extra: str = "") -> dict[str, pathlib.Path]:
     """Read every run summary under ``summary_folder`` and write ``benchmark.md``,
     ``performance_profile.png`` and ``learning_curves.png`` into ``out_folder``.
 
@@ -426,6 +435,7 @@ def write_benchmark_report(summary_folder: str | os.PathLike, out_folder: str | 
         one under ``summary_folder``
     :param no_success: settings whose env reports no success; default: the folder's ``random.json``
         files that say so (:func:`settings_without_success`)
+    :param extra: Markdown put into ``benchmark.md`` before the figures (a study's paired comparisons)
     """
     runs = load_summaries(summary_folder) if runs is None else dict(sorted(runs.items()))
     if not runs:
@@ -437,7 +447,7 @@ def write_benchmark_report(summary_folder: str | os.PathLike, out_folder: str | 
     out = pathlib.Path(out_folder)
     summaries = list(runs.values())
     return {
-        "benchmark": write_text(out / "benchmark.md", benchmark_report(runs, random_returns, reps, seed, no_success)),
+        "benchmark": write_text(out / "benchmark.md", benchmark_report(runs, random_returns, reps, seed, no_success, extra)),
         "performance_profile": performance_profile_figure(summaries, random_returns, out / "performance_profile.png",
                                                           reps, seed, no_success),
         "learning_curves": learning_curves_figure(runs, out / "learning_curves.png", no_success),

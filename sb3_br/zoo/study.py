@@ -15,6 +15,12 @@ of Table 1 -- ``br_td3-d``, ``maddpg``, ... -- with optional overrides that chan
                                 # file's folder); a record there made with exactly a cell's settings
                                 # is copied in instead of training that cell again (adopt_reused_records)
     hyperparams: {}             # optional: over every cell
+    reference: br_td3-d         # optional: the variant every other is compared with, seed by seed
+                                # (zoo/paired.py; default: the first variant)
+    eval_episodes: 50           # optional: greedy episodes per evaluation point (default: each entry's)
+    eval_worlds: 50             # optional: worlds each evaluation spreads its episodes over (default 1)
+    final_eval_episodes: 200    # optional: episodes of the final model's evaluation, on fresh worlds
+                                # (default 0: the last evaluations stand for the final model)
     settings:
       - name: static
         env: CooperativeCollectionStatic-v0    # an entry of zoo_configs/{algo}.yml
@@ -42,7 +48,7 @@ import math
 import os
 import pathlib
 import re
-from collections.abc import Mapping
+from collections.abc import Collection, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -60,6 +66,7 @@ from sb3_br.zoo.run_summary import (
     load_random_records,
     median_wall,
     random_team_evaluation,
+    settings_without_success,
     summary_path,
     write_random_baseline,
 )
@@ -68,7 +75,8 @@ from sb3_br.zoo.utils import ZooError, write_text
 
 REPORTS = ("table", "benchmark", "teams")
 STUDY_KEYS = ("name", "description", "report", "seeds", "budget", "n_envs", "hyperparams", "compare", "reuse",
-              "settings", "variants")
+              "reference", "settings", "variants", *(EVALUATION_KEYS := ("eval_episodes", "eval_worlds",
+                                                                          "final_eval_episodes")))
 SETTING_KEYS = ("name", "description", "env", "env_kwargs", "eval_env_kwargs", "hyperparams")
 VARIANT_KEYS = ("name", "description", "algo", "hyperparams", "env_kwargs", "eval_env_kwargs")
 # Hyperparameters a study sets in its own way: the budget scales n_timesteps, n_envs is one key,
@@ -122,6 +130,7 @@ class Study:
     description: str = ""
     reuse: list[pathlib.Path] = field(default_factory=list)
     compare: str | None = None
+    reference: str = ""
 
 
 def _check_keys(data: dict[str, Any], allowed: tuple[str, ...], where: str) -> None:
@@ -234,10 +243,20 @@ def load_study(path: str | pathlib.Path) -> Study:
         twice = sorted({n for n in names if names.count(n) > 1})
         if twice:
             raise ZooError(f"{where}: {kind}: name {twice[0]!r} is used twice")
+    reference = data.get("reference", variants[0].name)
+    if reference not in [v.name for v in variants]:
+        raise ZooError(f"{where}: 'reference' must name one of the variants ({', '.join(v.name for v in variants)}), "
+                       f"got {reference!r}")
+    hyperparams = _hyperparams(data, where)
+    for key in EVALUATION_KEYS:
+        if key in data:
+            if key in hyperparams:
+                raise ZooError(f"{where}: {key!r} is given twice, as a study key and in hyperparams; keep one")
+            hyperparams[key] = data[key]  # checked with every cell's hyperparams (schema.ZOO_KEYS)
     return Study(name=name, path=path, report=report, seeds=list(dict.fromkeys(seeds)), budget=float(budget),
-                 settings=settings, variants=variants, n_envs=n_envs, hyperparams=_hyperparams(data, where),
+                 settings=settings, variants=variants, n_envs=n_envs, hyperparams=hyperparams,
                  description=str(data.get("description", "")).strip(), reuse=reuse,
-                 compare=compare)
+                 compare=compare, reference=reference)
 
 
 @dataclass
@@ -251,6 +270,7 @@ class StudyOptions:
     :param budget: override the study's budget
     :param backend: ``local`` (processes of this machine) or ``ray`` (a Ray task per cell, :func:`run_grid`)
     :param ray_address: ``HOST:PORT`` of a Ray cluster for ``backend="ray"`` (``None``: a local Ray)
+    :param variants: train only these variants (by name; the report still covers every recorded cell)
     """
 
     config: str
@@ -263,6 +283,7 @@ class StudyOptions:
     device: str = "auto"
     backend: str = "local"
     ray_address: str | None = None
+    variants: list[str] | None = None
 
 
 def cell_config(study: Study, setting: StudySetting, variant: StudyVariant, budget: float) -> RunConfig:
@@ -302,6 +323,10 @@ def plan_study(study: Study, opts: StudyOptions) -> list[RunSpec]:
     if not seeds:
         raise ZooError("--seeds: give at least one seed")
     out, records = output_folders(study, opts)
+    names = [v.name for v in study.variants]
+    unknown = [v for v in opts.variants or [] if v not in names]
+    if unknown:
+        raise ZooError(f"--variants: {unknown[0]!r} is not a variant of {study.path}; known: {', '.join(names)}")
     specs = []
     for setting in study.settings:
         for variant in study.variants:
@@ -363,6 +388,14 @@ def _mean_std(values: list[float], digits: int = 2) -> str:
     return text.replace("-", "−")
 
 
+def _final_words(records: Mapping[int, Record]) -> str:
+    """How the records' final numbers were measured, for a report's legend."""
+    episodes = sorted({r.summary.final_episodes for r in records.values()})
+    if episodes and all(e > 0 for e in episodes):
+        return f"the final model's greedy success rate and team return over {'/'.join(map(str, episodes))} episodes"
+    return "final greedy success rate and team return (mean of the last evaluations)"
+
+
 def _reward_per_step(record: Record) -> float:
     """Mean team reward per step over every evaluation episode of the run (Table 1's r, team mean)."""
     from sb3_br.zoo.plots import load_evaluations
@@ -389,16 +422,18 @@ def _report_header(study: Study, specs: list[RunSpec]) -> list[str]:
 
 
 def study_table(study: Study, specs: list[RunSpec], records: dict[int, Record]) -> str:
-    """The study's Markdown report: per setting and variant, the final success rate, r, d_ev and d_ex
-    (mean ± std over the recorded seeds) and the count of recorded runs."""
+    """The study's Markdown report: per setting and variant, the final success rate and return, the
+    area under the success curve, r, d_ev and d_ex (mean ± std over the recorded seeds) and the count
+    of recorded runs."""
     lines = [
         *_report_header(study, specs),
-        "success: final greedy success rate (mean of the last evaluations); r: mean team reward per step over every "
+        f"success / return: {_final_words(records)}; AUC success: area under the success curve over every "
+        "evaluation point, divided by the run length; r: mean team reward per step over every "
         "evaluation episode; d_ev / d_ex: successful evaluation / exploration episodes of a run. Each cell: mean ± std "
         "over the recorded seeds; wall: median wall time of a run. '—': no recorded run.",
         "",
-        "| setting | variant | algorithm | runs | success | r | d_ev | d_ex | wall |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| setting | variant | algorithm | runs | success | return | AUC success | r | d_ev | d_ex | wall |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     cells: dict[tuple[str, str], list[int]] = {}
     for i, spec in enumerate(specs):
@@ -408,6 +443,8 @@ def study_table(study: Study, specs: list[RunSpec], records: dict[int, Record]) 
         done = [records[i] for i in indices if i in records]
         row = [setting, variant, algos[variant], f"{len(done)}/{len(indices)}",
                _mean_std([r.summary.success_rate for r in done]),
+               _mean_std([r.summary.team_return for r in done], 1),
+               _mean_std([r.summary.auc_success for r in done if r.summary.auc_success is not None]),
                _mean_std([_reward_per_step(r) for r in done], 3),
                _mean_std([float(r.summary.d_ev) for r in done], 1),
                _mean_std([float(r.summary.d_ex) for r in done], 1), median_wall(r.summary for r in done)]
@@ -440,6 +477,16 @@ def study_teams_report(study: Study, specs: list[RunSpec], records: dict[int, Re
         "",
     ]
     return "\n".join(lines)
+
+
+def paired_report(study: Study, records: Mapping[int, Record], no_success: Collection[str] = ()) -> str:
+    """The report's paired section: every variant minus the study's reference, seed by seed
+    (:func:`~sb3_br.zoo.paired.paired_section`)."""
+    from sb3_br.zoo.paired import paired_section
+
+    titles = {v.name: v.column.title for v in study.variants}
+    return paired_section([r.summary for r in records.values()], study.reference, [v.name for v in study.variants],
+                          [s.name for s in study.settings], no_success=sorted(no_success), titles=titles)
 
 
 def _has_success_flag(env: Any) -> bool:
@@ -488,8 +535,11 @@ def run_study(opts: StudyOptions) -> dict[str, pathlib.Path]:
         adopted = adopt_reused_records(specs, study.reuse)
         if adopted:
             print(f"study: {adopted} cell(s) copied from identical runs in {', '.join(map(str, study.reuse))}")
-    records = run_grid(specs, opts.n_jobs, opts.device, opts.report_only, "study",
+    train = specs if opts.variants is None else [s for s in specs if s.column.label in opts.variants]
+    records = run_grid(train, opts.n_jobs, opts.device, opts.report_only, "study",
                        f", budget {budget:g}, output {out}", opts.backend, opts.ray_address)
+    if len(train) < len(specs):  # --variants: the report still covers every recorded cell
+        records = run_grid(specs, report_only=True, name="study", detail=f", output {out}")
     if study.report == "benchmark":
         from sb3_br.zoo.stats import write_benchmark_report
 
@@ -498,7 +548,8 @@ def run_study(opts: StudyOptions) -> dict[str, pathlib.Path]:
         if not runs:
             raise ZooError(f"{records_dir}: no recorded run of study {study.name!r} yet: nothing to report")
         try:
-            written = write_benchmark_report(records_dir, out, runs=runs)
+            written = write_benchmark_report(records_dir, out, runs=runs,
+                                             extra=paired_report(study, records, settings_without_success(records_dir)))
         except ValueError as exc:  # e.g. no run beats the random team yet: the normalized return is undefined
             raise ZooError(f"benchmark report of {study.name!r}: {exc}") from None
     elif study.report == "teams":
@@ -506,7 +557,9 @@ def run_study(opts: StudyOptions) -> dict[str, pathlib.Path]:
 
         random_baselines(study, specs, records_dir)
         random = load_random_records(records_dir)
-        table = write_text(out / f"{study.name}.md", study_teams_report(study, specs, records, random))
+        text = study_teams_report(study, specs, records, random)
+        text += "\n" + paired_report(study, records, settings_without_success(records_dir))
+        table = write_text(out / f"{study.name}.md", text)
         figure = team_returns_figure([r.summary for r in records.values()], [s.name for s in study.settings],
                                      [v.name for v in study.variants], out / f"{study.name}.png",
                                      {k: r["agent_returns"] for k, r in random.items()})
@@ -515,6 +568,7 @@ def run_study(opts: StudyOptions) -> dict[str, pathlib.Path]:
         from sb3_br.zoo.stats import learning_curves_figure
 
         text = study_table(study, specs, records)
+        text += "\n" + paired_report(study, records)
         written = {}
         if study.compare == "table1":
             from sb3_br.zoo.paper_compare import comparison_figure, comparison_table, variant_rows

@@ -1,0 +1,187 @@
+"""Paired comparisons of a study's variants with its reference row, seed by seed.
+
+Every variant of a study runs the same seeds, and a seed gives every variant the same training and
+evaluation worlds, so the honest question is not "is variant A's mean above variant B's" but "by
+how much does A beat B on the same seeds". :func:`paired_difference` answers it for one metric:
+the mean of the per-seed differences, a 95% percentile interval from a seeded bootstrap over seeds,
+how many seeds the variant is ahead on, and the smallest difference the seeds could have detected
+(:func:`detectable_difference`, from the observed spread of the differences). A difference whose
+interval contains 0 is printed as "no measurable difference", never as a ranking.
+:func:`paired_section` turns the records of a study into that Markdown section.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import stats as scipy_stats
+
+from sb3_br.zoo.run_summary import RunSummary
+
+PAIRED_REPS = 10_000
+PAIRED_SEED = 0
+CONFIDENCE = 0.95
+POWER = 0.8
+NO_DIFFERENCE = "no measurable difference"
+
+Metric = Callable[[RunSummary], "float | None"]
+
+
+@dataclass(frozen=True)
+class PairedDifference:
+    """A variant minus the reference on the seeds both have.
+
+    :param mean: mean of the per-seed differences
+    :param low: lower end of the paired-bootstrap interval of that mean
+    :param high: upper end
+    :param n: seeds in both
+    :param ahead: seeds where the variant's value is above the reference's
+    :param detectable: the smallest true difference these seeds detect with probability ``POWER``
+        (two-sided, at ``1 - CONFIDENCE``), from the spread of the differences; ``nan`` with one seed
+    """
+
+    mean: float
+    low: float
+    high: float
+    n: int
+    ahead: int
+    detectable: float
+
+    @property
+    def measurable(self) -> bool:
+        """Whether the interval excludes 0: only then may a report rank the two."""
+        return not (self.low <= 0.0 <= self.high)
+
+    def text(self, digits: int = 3) -> str:
+        """``+0.052 [+0.011, +0.093], 8/10 ahead``, or the same behind ``no measurable difference``."""
+        core = (f"{_signed(self.mean, digits)} [{_signed(self.low, digits)}, {_signed(self.high, digits)}], "
+                f"{self.ahead}/{self.n} ahead")
+        return core if self.measurable else f"{NO_DIFFERENCE} ({core})"
+
+
+def _signed(x: float, digits: int) -> str:
+    text = f"{x:+.{digits}f}"
+    if float(text) == 0.0:
+        text = f"{0.0:+.{digits}f}"
+    return text.replace("-", "−")
+
+
+def detectable_difference(differences: Sequence[float], confidence: float = CONFIDENCE, power: float = POWER) -> float:
+    """The minimal detectable difference of a paired comparison: ``(t_{1-α/2} + t_{power}) · s / √n``
+    with ``s`` the standard deviation of the ``n`` per-seed differences and ``n - 1`` degrees of
+    freedom (the paired t test's power formula); ``nan`` for fewer than two seeds."""
+    d = np.asarray(differences, dtype=np.float64)
+    n = len(d)
+    if n < 2:
+        return math.nan
+    alpha = 1.0 - confidence
+    t_sum = scipy_stats.t.ppf(1.0 - alpha / 2.0, n - 1) + scipy_stats.t.ppf(power, n - 1)
+    return float(t_sum * d.std(ddof=1) / math.sqrt(n))
+
+
+def paired_difference(variant: Mapping[int, float], reference: Mapping[int, float], reps: int = PAIRED_REPS,
+                      seed: int = PAIRED_SEED, confidence: float = CONFIDENCE) -> PairedDifference | None:
+    """``variant - reference`` over the seeds both have (seed -> value); ``None`` when they share none.
+
+    The interval is the percentile interval of the mean difference over ``reps`` resamplings of the
+    seeds with replacement (seeded: the same records give the same interval). With one shared
+    seed the interval is that seed's difference itself.
+    """
+    if reps < 1:
+        raise ValueError(f"reps must be at least 1, got {reps}")
+    seeds = sorted(set(variant) & set(reference))
+    if not seeds:
+        return None
+    d = np.array([float(variant[s]) - float(reference[s]) for s in seeds])
+    if len(d) == 1:
+        low = high = float(d[0])
+    else:
+        rng = np.random.default_rng(seed)
+        means = d[rng.integers(0, len(d), size=(reps, len(d)))].mean(axis=1)
+        tail = 100.0 * (1.0 - confidence) / 2.0
+        low, high = (float(x) for x in np.percentile(means, [tail, 100.0 - tail]))
+        # Identical runs give d == 0 exactly; keep the interval exactly [0, 0] rather than float dust.
+        low, high = min(low, float(d.mean())), max(high, float(d.mean()))
+    return PairedDifference(float(d.mean()), low, high, len(d), int((d > 0).sum()), detectable_difference(d, confidence))
+
+
+def by_seed(summaries: Sequence[RunSummary], metric: Metric) -> dict[int, float]:
+    """seed -> the metric of each run (runs whose metric is ``None``, e.g. an old record's AUC, left out)."""
+    out: dict[int, float] = {}
+    for s in summaries:
+        value = metric(s)
+        if value is not None and math.isfinite(value):
+            out[s.seed] = float(value)
+    return out
+
+
+# The metrics every paired section compares, with how many digits each prints.
+SUMMARY_METRICS: dict[str, tuple[Metric, int]] = {
+    "final success": (lambda s: s.success_rate, 3),
+    "final return": (lambda s: s.team_return, 2),
+    "AUC success": (lambda s: s.auc_success, 3),
+    "AUC return": (lambda s: s.auc_return, 2),
+}
+
+
+def paired_section(runs: Sequence[RunSummary], reference: str, variants: Sequence[str], settings: Sequence[str],
+                   no_success: Sequence[str] = (), metrics: Mapping[str, tuple[Metric, int]] | None = None,
+                   titles: Mapping[str, str] | None = None, reps: int = PAIRED_REPS, seed: int = PAIRED_SEED) -> str:
+    """Markdown: per setting, every variant minus ``reference`` on each metric, paired by seed, and what
+    the seeds could detect.
+
+    :param runs: the study's recorded runs (``label`` is the variant, ``setting`` the setting)
+    :param no_success: settings whose env reports no success: their success metrics are '—'
+    :param metrics: name -> (value of a run, digits); default :data:`SUMMARY_METRICS`
+    :param titles: variant -> the name to print
+    """
+    metrics = SUMMARY_METRICS if metrics is None else metrics
+    titles = titles or {}
+    episodes = sorted({s.final_episodes for s in runs})
+    final = ("the final model's evaluation of " + "/".join(map(str, episodes)) + " episodes"
+             if all(e > 0 for e in episodes) else "the last evaluations (no final evaluation in some records)")
+    lines = [
+        f"## Paired with {titles.get(reference, reference)}",
+        "",
+        f"Each cell: the variant minus {titles.get(reference, reference)} on the same seeds (same training and "
+        f"evaluation worlds): mean difference [{CONFIDENCE:.0%} paired-bootstrap interval over seeds, {reps} reps, "
+        f"seed {seed}], and the seeds where the variant is ahead. '{NO_DIFFERENCE}': the interval contains 0, so "
+        f"the two are not ranked. Final numbers: {final}; AUC: the area under the curve over every evaluation "
+        "point, divided by the run length. detectable: the smallest difference in final success (in return where "
+        f"the world reports no success) that these seeds detect with {POWER:.0%} power at α = "
+        f"{1 - CONFIDENCE:.2f}, from the observed spread of the paired differences.",
+        "",
+    ]
+    for setting in settings:
+        mine = [s for s in runs if s.setting == setting]
+        ref_runs = [s for s in mine if s.label == reference]
+        lines += [f"### {setting}", ""]
+        if not ref_runs:
+            lines += [f"No recorded run of {titles.get(reference, reference)} in {setting} yet.", ""]
+            continue
+        names = [m for m in metrics if not (setting in no_success and "success" in m)]
+        lines += ["| variant | " + " | ".join(names) + " | detectable |", "|---|" + "---|" * (len(names) + 1)]
+        detectables = []
+        for variant in variants:
+            if variant == reference:
+                continue
+            var_runs = [s for s in mine if s.label == variant]
+            cells, detect = [], "—"
+            for name in names:
+                metric, digits = metrics[name]
+                diff = paired_difference(by_seed(var_runs, metric), by_seed(ref_runs, metric), reps, seed)
+                cells.append("—" if diff is None else diff.text(digits))
+                headline = "final return" if setting in no_success else "final success"
+                if name == headline and diff is not None and math.isfinite(diff.detectable):
+                    detect = f"{diff.detectable:.{digits}f}"
+                    detectables.append(diff.detectable)
+            lines.append(f"| {titles.get(variant, variant)} | " + " | ".join(cells) + f" | {detect} |")
+        if detectables:
+            unit = "team return" if setting in no_success else "final success"
+            lines += ["", f"In {setting}, differences in {unit} smaller than about {np.median(detectables):.3g} "
+                          "(the median detectable difference of the rows) go undetected with these seeds."]
+        lines.append("")
+    return "\n".join(lines)
