@@ -12,7 +12,7 @@ $(STAMP): pyproject.toml
 	$(BIN)/python -m pip install -q --upgrade pip
 	# torch first, pinned: this machine holds the 2.13.0 CPU build; an open-ended torch pulls CUDA.
 	$(BIN)/python -m pip install -q torch==2.13.0
-	$(BIN)/python -m pip install -q -e ".[tests,tune,mpe,export,benchmark,ray,postgres]"
+	$(BIN)/python -m pip install -q -e ".[tests,tune,mpe,export,benchmark,ray,postgres,render]"
 	touch $(STAMP)
 
 demo: $(STAMP)

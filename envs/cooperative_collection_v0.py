@@ -30,6 +30,11 @@ anew, uniformly in the arena, at rest. See `envs/core.py` for the exact order of
 Agent observation (`env.obs_layout` gives the slices):
 `[p_i, v_i | g_k - p_i for every goal k (| visited flags) | p_j - p_i for every j != i]`.
 
+Rendering: `render_mode="rgb_array"` (`render()` returns a 480x480 frame: header with step, team
+reward, return and goals visited; goals as rings of radius ζ, filled once visited; agents to scale
+with a fading trail; the arena box) or `"human"` (the same frame in a pygame window, extra
+`[render]`).
+
 Infos per agent: `success` (all goals visited), `n_visited`, `collisions` (this agent, this step).
 
 ### Arguments
@@ -55,7 +60,7 @@ from __future__ import annotations
 
 from typing import Any, ClassVar
 
-from envs._common import RENDER_FPS
+from envs._common import RENDER_FPS, RENDER_MODES
 from envs.factories import make_env, make_raw_env, make_vec_env, parallel_wrapper_fn
 from envs.particle_env import ParticleParallelEnv
 
@@ -69,7 +74,7 @@ class CooperativeCollectionEnv(ParticleParallelEnv):
     task: ClassVar[str] = "collection"
     metadata: ClassVar[dict[str, Any]] = {
         "name": NAME,
-        "render_modes": ["rgb_array"],
+        "render_modes": list(RENDER_MODES),
         "is_parallelizable": True,
         "render_fps": RENDER_FPS,
     }

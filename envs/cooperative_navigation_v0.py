@@ -38,13 +38,16 @@ cooperative_navigation_v0.parallel_env(n_agents=3, max_cycles=200, static_goals=
 
 The ranges of the settings and the rules for actions (clipped within 1e-5 of [-1, 1], refused
 beyond it) are those of cooperative collection.
+
+Rendering is that of cooperative collection: `render_mode="rgb_array"` or `"human"`; a landmark's
+ring is filled while it is covered.
 """
 
 from __future__ import annotations
 
 from typing import Any, ClassVar
 
-from envs._common import RENDER_FPS
+from envs._common import RENDER_FPS, RENDER_MODES
 from envs.factories import make_env, make_raw_env, make_vec_env, parallel_wrapper_fn
 from envs.particle_env import ParticleParallelEnv
 
@@ -58,7 +61,7 @@ class CooperativeNavigationEnv(ParticleParallelEnv):
     task: ClassVar[str] = "navigation"
     metadata: ClassVar[dict[str, Any]] = {
         "name": NAME,
-        "render_modes": ["rgb_array"],
+        "render_modes": list(RENDER_MODES),
         "is_parallelizable": True,
         "render_fps": RENDER_FPS,
     }

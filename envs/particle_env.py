@@ -8,7 +8,7 @@ import gymnasium
 import numpy as np
 from pettingzoo import ParallelEnv
 
-from envs._common import RENDER_FPS, ParticleEnvBase
+from envs._common import RENDER_FPS, RENDER_MODES, ParticleEnvBase
 from envs.core import as_array, check_points
 
 
@@ -18,7 +18,8 @@ class ParticleParallelEnv(ParticleEnvBase, ParallelEnv):
     Observations are float32 (obs_dim,), rewards Python floats, terminations/truncations Python
     bools, and ``infos[agent] = {"success": bool, "n_visited": int, "collisions": int}`` (this
     step's collisions of that agent). Once the episode ends ``agents`` is ``[]``; call ``reset``.
-    Keyword arguments: ``render_mode`` and the world's settings, the fields of
+    Keyword arguments: ``render_mode`` (``None``, ``"rgb_array"``: :meth:`render` returns the frame,
+    or ``"human"``: every reset and step shows it in a pygame window) and the world's settings, the fields of
     :class:`~envs.core.WorldConfig`. ``reset(seed=s)`` seeds the world's generator with ``s``; ``reset()`` goes on drawing from it,
     which is what world b of a :class:`~envs.vec_env.VecParticleEnv` seeded ``s - b`` does when it
     auto-resets. ``options`` are accepted and ignored.
@@ -27,16 +28,16 @@ class ParticleParallelEnv(ParticleEnvBase, ParallelEnv):
     task: ClassVar[str] = "collection"
     metadata: ClassVar[dict[str, Any]] = {
         "name": "particle_world",
-        "render_modes": ["rgb_array"],
+        "render_modes": list(RENDER_MODES),
         "is_parallelizable": True,
         "render_fps": RENDER_FPS,
     }
 
     def __init__(self, render_mode: str | None = None, **world_kwargs: Any) -> None:
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}")
+        if render_mode is not None and render_mode not in RENDER_MODES:  # before building anything
+            raise ValueError(f"render_mode must be None or one of {list(RENDER_MODES)}, got {render_mode!r}")
         self._init_world(self.task, 1, world_kwargs)
-        self.render_mode = render_mode
+        self._init_render(render_mode, 1)
         self.agents: list[str] = []
         self._started = False
 
@@ -50,6 +51,9 @@ class ParticleParallelEnv(ParticleEnvBase, ParallelEnv):
         self.agents = self.possible_agents[:]
         self._started = True
         infos = {a: {"success": False, "n_visited": 0, "collisions": 0} for a in self.agents}
+        self._record(None, restarted=np.array([0]))
+        if self.render_mode == "human":
+            self._show(0)
         return self._observations(), infos
 
     def step(
@@ -71,6 +75,9 @@ class ParticleParallelEnv(ParticleEnvBase, ParallelEnv):
         }
         if terminated or truncated:
             self.agents = []
+        self._record(out["rewards"].mean(axis=0), restarted=None)
+        if self.render_mode == "human":
+            self._show(0)
         return (
             obs,
             {a: rewards[i] for i, a in enumerate(agents)},
@@ -104,6 +111,7 @@ class ParticleParallelEnv(ParticleEnvBase, ParallelEnv):
         )
         self.agents = self.possible_agents[:]
         self._started = True
+        self._record(None, restarted=np.array([0]))
         return self._observations()
 
     def get_state(self) -> dict[str, np.ndarray]:
@@ -118,11 +126,17 @@ class ParticleParallelEnv(ParticleEnvBase, ParallelEnv):
         }
 
     def render(self) -> np.ndarray | None:
-        """The current frame (300, 300, 3) uint8 when ``render_mode="rgb_array"``, else a warning and ``None``."""
+        """The current frame (480, 480, 3) uint8 when ``render_mode="rgb_array"`` (see :mod:`envs.raster`);
+        with ``"human"`` the frame is shown in the window and ``None`` returned; without a mode, a
+        warning and ``None``."""
         if self.render_mode is None:
             gymnasium.logger.warn("You are calling render method without specifying any render mode.")
+            return None
+        if self.render_mode == "human":
+            self._show(0)
             return None
         return self._frame(0)
 
     def close(self) -> None:
-        """Nothing to release: rendering is numpy only."""
+        """Close the window of ``render_mode="human"``, if one is open."""
+        self._close_window()

@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from envs._common import RENDER_FPS, ParticleEnvBase
+from envs._common import RENDER_FPS, RENDER_MODES, ParticleEnvBase
 from envs.core import TASKS, as_array
 
 
@@ -27,13 +27,23 @@ class VecParticleEnv(ParticleEnvBase):
       ``infos[agent]`` also holds ``success`` (B,) bool, ``n_visited`` (B,) int64 and
       ``collisions`` (B,) int64 of this step, all from before the reset.
 
-    Keyword arguments besides ``task``, ``num_envs`` and ``name``: the world's settings, the fields
-    of :class:`~envs.core.WorldConfig`. Every returned array is fresh and owned by one agent's
+    Keyword arguments besides ``task``, ``num_envs``, ``name`` and ``render_mode``: the world's
+    settings, the fields of :class:`~envs.core.WorldConfig`. :meth:`render` draws world ``index``
+    whatever the mode; built with ``render_mode="rgb_array"`` or ``"human"``, the env also records
+    what a frame shows beyond the state (trails, the team's reward and return), and with
+    ``"human"`` every reset and step shows world 0 in a pygame window. Every returned array is fresh and owned by one agent's
     entry, so callers may keep or modify it.
     ``agents`` always lists every agent: worlds never stay finished.
     """
 
-    def __init__(self, task: str = "collection", num_envs: int = 1, name: str | None = None, **world_kwargs: Any) -> None:
+    def __init__(
+        self,
+        task: str = "collection",
+        num_envs: int = 1,
+        name: str | None = None,
+        render_mode: str | None = None,
+        **world_kwargs: Any,
+    ) -> None:
         if task not in TASKS:
             raise ValueError(f"task must be one of {TASKS}, got {task!r}")
         if isinstance(num_envs, bool) or not isinstance(num_envs, numbers.Integral) or num_envs < 1:
@@ -43,11 +53,11 @@ class VecParticleEnv(ParticleEnvBase):
         self.agents: list[str] = self.possible_agents[:]
         self.metadata: dict[str, Any] = {
             "name": name or f"cooperative_{task}_v0",
-            "render_modes": ["rgb_array"],
+            "render_modes": list(RENDER_MODES),
             "is_parallelizable": True,
             "render_fps": RENDER_FPS,
         }
-        self.render_mode = "rgb_array"
+        self._init_render(render_mode, num_envs)
         self._started = False
 
     @property
@@ -67,6 +77,9 @@ class VecParticleEnv(ParticleEnvBase):
             self.world.seed(seed)
         self.world.reset_worlds()
         self._started = True
+        self._record(None, restarted=slice(None))
+        if self.render_mode == "human":
+            self._show(0)
         obs = self.world.observe()
         b, n = self.num_envs, self.world.config.n_agents
         false, zeros = np.zeros((n, b), dtype=bool), np.zeros((n, b), dtype=np.int64)
@@ -89,10 +102,15 @@ class VecParticleEnv(ParticleEnvBase):
         terminal = world.observe()  # (N, B, obs_dim)
         done = out["terminated"] | out["truncated"]
         obs = terminal.copy()
+        idx = None
         if done.any():
             idx = np.flatnonzero(done)
             world.reset_worlds(idx)
             obs[:, idx] = world.observe(idx)
+        if self._recording:
+            self._record(out["rewards"].mean(axis=0), restarted=idx)
+            if self.render_mode == "human":
+                self._show(0)
         n = world.config.n_agents
         # Agent-major copies (N, B): one allocation per field, and every agent gets its own row.
         rewards = out["rewards"]  # already agent-major and fresh
@@ -145,6 +163,7 @@ class VecParticleEnv(ParticleEnvBase):
             batch("steps", steps, ()),
         )
         self._started = True
+        self._record(None, restarted=slice(None))
         obs = self.world.observe()
         return {a: obs[i] for i, a in enumerate(self.possible_agents)}
 
@@ -159,12 +178,17 @@ class VecParticleEnv(ParticleEnvBase):
             "steps": w.steps.copy(),
         }
 
-    def render(self, index: int = 0) -> np.ndarray:
-        """The current frame (300, 300, 3) uint8 of world ``index``."""
+    def render(self, index: int = 0) -> np.ndarray | None:
+        """The current frame (480, 480, 3) uint8 of world ``index`` (see :mod:`envs.raster`); with
+        ``render_mode="human"`` it is shown in the window instead and ``None`` returned."""
         ok = isinstance(index, numbers.Integral) and not isinstance(index, (bool, np.bool_))
         if not ok or not 0 <= index < self.num_envs:
             raise ValueError(f"index must be an integer in [0, {self.num_envs}), got {index!r}")
-        return self._frame(index)
+        if self.render_mode == "human":
+            self._show(int(index))
+            return None
+        return self._frame(int(index))
 
     def close(self) -> None:
-        """Nothing to release."""
+        """Close the window of ``render_mode="human"``, if one is open."""
+        self._close_window()

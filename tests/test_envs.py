@@ -48,7 +48,7 @@ def test_pettingzoo_api(module, static_goals: bool) -> None:
 def test_metadata_spaces_and_agents(module) -> None:
     env = module.parallel_env(n_agents=4)
     assert env.metadata["name"] == module.NAME
-    assert env.metadata["render_modes"] == ["rgb_array"] and env.metadata["is_parallelizable"] is True
+    assert env.metadata["render_modes"] == ["human", "rgb_array"] and env.metadata["is_parallelizable"] is True
     assert env.possible_agents == ["agent_0", "agent_1", "agent_2", "agent_3"]
     assert env.agents == []  # before reset
     space = env.observation_space("agent_1")

@@ -144,15 +144,14 @@ def test_unknown_env_id_lists_the_known_ones() -> None:
         ({"goals": [("0", "0")] * 3, "static_goals": True}, r"goals must be an array of real numbers"),
         ({"goals": [(0, 1e7)] * 3, "static_goals": True}, r"goals must lie within ±1e\+06, got max \|x\| = 1e\+07"),
         ({"force_scaling": ["dt"]}, r"force_scaling must be one of \('paper', 'dt'\), got \['dt'\]"),
-        ({"render_mode": "human"}, r"render_mode must be None or one of \['rgb_array'\], got 'human'"),
+        ({"render_mode": "ansi"}, r"render_mode must be None or one of \['human', 'rgb_array'\], got 'ansi'"),
     ],
 )  # fmt: skip
 def test_bad_constructor_arguments(kwargs: dict, pattern: str) -> None:
     with pytest.raises(ValueError, match=pattern):
         cooperative_collection_v0.parallel_env(**kwargs)
-    if "render_mode" not in kwargs:
-        with pytest.raises(ValueError, match=pattern):
-            envs.make_vec("CooperativeNavigation-v0", 2, **kwargs)
+    with pytest.raises(ValueError, match=pattern):
+        envs.make_vec("CooperativeNavigation-v0", 2, **kwargs)
 
 
 def test_bad_vec_size_seed_and_max_cycles() -> None:

@@ -1,4 +1,4 @@
-"""rgb_array rendering (numpy only) and the GIF helpers of ``envs.render``."""
+"""Rendering of the particle worlds: the rgb_array frame (envs.raster), the human window, the GIF helpers."""
 
 from __future__ import annotations
 
@@ -9,31 +9,126 @@ import numpy as np
 import pytest
 
 import envs
-from envs import render
-from envs.raster import AGENT_COLOURS, GOAL_DONE, GOAL_OPEN
+from envs import cooperative_collection_v0, cooperative_navigation_v0, render
+from envs.raster import (
+    AGENT_COLOURS,
+    ARENA,
+    BACKGROUND,
+    FRAME_SIZE,
+    GOAL_DONE,
+    GOAL_OPEN,
+    HEADER_PX,
+    VIEW_MARGIN,
+    header_text,
+)
 
 
-def _pixel(world_xy: tuple[float, float], size: int = 300, half_view: float = 1.2) -> tuple[int, int]:
-    """(row, col) of a world point in a frame (VIEW_MARGIN 1.2 around the default arena)."""
-    scale = size / (2 * half_view)
-    return int((half_view - world_xy[1]) * scale), int((world_xy[0] + half_view) * scale)
+def _pixel(world_xy: tuple[float, float], size: int = FRAME_SIZE, arena: float = 1.0) -> tuple[int, int]:
+    """(row, col) of a world point in a frame: a square view of VIEW_MARGIN * arena below the header."""
+    half_view = VIEW_MARGIN * arena
+    view = size - HEADER_PX
+    scale = view / (2 * half_view)
+    return int(HEADER_PX + (half_view - world_xy[1]) * scale), int((size - view) / 2 + (world_xy[0] + half_view) * scale)
 
 
-def test_frame_shows_agents_and_goal_state() -> None:
-    goals = [(0.5, 0.5), (-0.5, -0.5)]
-    env = envs.make("CooperativeCollection-v0", n_agents=2, static_goals=True, goals=goals, render_mode="rgb_array")
+def _near(frame: np.ndarray, world_xy: tuple[float, float], colour: np.ndarray, tol: int = 12) -> bool:
+    return bool(np.abs(frame[_pixel(world_xy)].astype(int) - colour.astype(int)).max() <= tol)
+
+
+def _env(**kwargs):
+    kwargs.setdefault("render_mode", "rgb_array")
+    return envs.make("CooperativeCollection-v0", **kwargs)
+
+
+def test_default_frame_size_and_vec_render_mode() -> None:
+    env = _env()
     env.reset(seed=0)
-    env.set_state(positions=[(0.5, 0.5), (0.0, -0.8)])
-    before = env.render()
-    assert before.shape == (300, 300, 3) and before.dtype == np.uint8
-    np.testing.assert_array_equal(before[_pixel((-0.5, -0.5))], GOAL_OPEN)
-    np.testing.assert_array_equal(before[_pixel((0.0, -0.8))], AGENT_COLOURS[1])
-    env.step({a: np.zeros(2) for a in env.agents})  # agent_0 sits on goal 0: visited
-    env.set_state(positions=[(0.0, 0.8), (0.0, -0.8)], visited=[True, False])
-    after = env.render()
-    np.testing.assert_array_equal(after[_pixel((0.5, 0.5))], GOAL_DONE)
-    np.testing.assert_array_equal(after[_pixel((-0.5, -0.5))], GOAL_OPEN)
-    np.testing.assert_array_equal(after[_pixel((0.0, 0.8))], AGENT_COLOURS[0])
+    assert env.render().shape == (480, 480, 3) and env.render().dtype == np.uint8
+    vec = envs.make_vec("CooperativeNavigation-v0", n_envs=3, render_mode="rgb_array")  # a TypeError before
+    vec.reset(seed=0)
+    vec.step({a: np.zeros((3, 2)) for a in vec.possible_agents})
+    frame = vec.render(2)
+    assert vec.render_mode == "rgb_array" and frame.shape == (480, 480, 3)
+    assert not np.array_equal(frame, vec.render(0))  # worlds start apart
+
+
+def test_goals_are_rings_of_their_radius_filled_once_visited() -> None:
+    # Goals of radius 0.2 away from the grid lines (multiples of 0.5) and from the agents.
+    goals = [(0.3, 0.3), (-0.3, -0.3)]
+    env = _env(n_agents=2, static_goals=True, goals=goals, goal_radius=0.2)
+    env.reset(seed=0)
+    env.set_state(positions=[(0.8, -0.8), (-0.8, 0.8)], visited=[True, False])
+    frame = env.render()
+    assert _near(frame, (0.3, 0.3), GOAL_DONE, tol=0)  # visited: filled
+    assert _near(frame, (-0.3, -0.3), ARENA, tol=0)  # open: empty inside...
+    assert _near(frame, (-0.3, -0.3 + 0.2), GOAL_OPEN, tol=40)  # ...its ring at radius ζ
+    assert _near(frame, (-0.3 + 0.2, -0.3), GOAL_OPEN, tol=40)
+    assert _near(frame, (-0.3, -0.3 + 0.27), ARENA, tol=0)  # nothing beyond the ring
+    assert _near(frame, (0.3, 0.3 + 0.27), ARENA, tol=0)
+
+
+def test_agents_are_drawn_at_their_true_size() -> None:
+    for diameter in (0.1, 0.4):
+        env = _env(n_agents=2, agent_diameter=diameter)
+        env.reset(seed=0)
+        env.set_state(positions=[(-0.3, -0.3), (0.7, 0.7)])
+        frame = env.render()
+        r = diameter / 2
+        assert _near(frame, (-0.3 + 0.8 * r, -0.3), AGENT_COLOURS[0], tol=0)
+        assert _near(frame, (-0.3, -0.3 - 0.8 * r), AGENT_COLOURS[0], tol=0)
+        assert not _near(frame, (-0.3 + 1.3 * r, -0.3), AGENT_COLOURS[0], tol=60)
+        assert _near(frame, (0.7, 0.7), AGENT_COLOURS[1], tol=0)
+
+
+def test_trail_of_the_last_steps_fades() -> None:
+    env = _env(n_agents=2, max_speed=1.0)
+    env.reset(seed=0)
+    env.set_state(positions=[(-0.6, 0.3), (0.7, -0.7)], velocities=[(1.0, 0.0), (0.0, 0.0)])
+    push = {"agent_0": np.array([1.0, 0.0]), "agent_1": np.zeros(2)}
+    for _ in range(22):  # at 1 m/s, 0.02 m a step: agent_0 goes from x = -0.6 to about -0.16
+        env.step(push)
+    x_now = env.get_state()["positions"][0, 0]
+    frame = env.render()
+    old, new = frame[_pixel((-0.55, 0.3))].astype(int), frame[_pixel((x_now - 0.1, 0.3))].astype(int)
+    white = ARENA.astype(int)
+    colour = AGENT_COLOURS[0].astype(int)
+
+    def strength(px: np.ndarray) -> float:  # 0 = arena, 1 = the agent's colour
+        return float(np.dot(white - px, white - colour) / np.dot(white - colour, white - colour))
+
+    assert 0.05 < strength(old) < strength(new) < 0.9  # tinted, fading towards the oldest step
+    assert _near(frame, (-0.3, 0.6), ARENA, tol=0)  # nothing off the path
+    # After a reset the trail starts again: the old path is gone.
+    env.reset(seed=0)
+    env.set_state(positions=[(0.7, 0.7), (0.7, -0.7)])
+    assert _near(env.render(), (x_now - 0.1, 0.3), ARENA, tol=0)
+
+
+def test_arena_box_and_agents_beyond_the_view() -> None:
+    env = _env(n_agents=2)
+    env.reset(seed=0)
+    env.set_state(positions=[(1.08, 0.3), (6.0, -0.3)])  # agent_0 just outside the arena, agent_1 far out
+    frame = env.render()
+    assert _near(frame, (0.9, 0.3), ARENA, tol=0) and _near(frame, (1.12, 0.8), BACKGROUND, tol=0)
+    assert _near(frame, (1.08, 0.3), AGENT_COLOURS[0], tol=0)  # where it is, not on the border
+    # agent_1 is beyond the view: a marker in its colour on the view's right edge, at its height.
+    row = _pixel((0.0, -0.3))[0]
+    edge = frame[row - 8 : row + 9, -40:].reshape(-1, 3).astype(int)
+    assert (np.abs(edge - AGENT_COLOURS[1].astype(int)).max(axis=1) <= 10).sum() >= 10
+
+
+def test_header_shows_step_team_reward_and_goals_visited() -> None:
+    assert header_text(12, 200, -2.0, -31.0, 1, 3) == "step 12/200   team reward -2.00   return -31.0   goals visited 1/3"
+    assert header_text(0, None, None, 0.0, 2, 3, task="navigation") == "step 0   return 0.0   landmarks covered 2/3"
+    env = _env(n_agents=2)
+    env.reset(seed=0)
+    first = env.render()
+    env.step({a: np.zeros(2) for a in env.agents})
+    second = env.render()
+    head = second[:HEADER_PX]
+    assert (head.min(axis=2) < 100).sum() > 50  # dark text on the light band
+    assert not np.array_equal(first[:HEADER_PX], head)  # the step count and the reward changed
+    np.testing.assert_array_equal(first[HEADER_PX:], second[HEADER_PX:])  # at rest nothing else moved
 
 
 def test_render_without_mode_warns_and_returns_none() -> None:
@@ -41,6 +136,35 @@ def test_render_without_mode_warns_and_returns_none() -> None:
     env.reset(seed=0)
     with pytest.warns(UserWarning, match="without specifying any render mode"):
         assert env.render() is None
+
+
+@pytest.mark.parametrize("module", [cooperative_collection_v0, cooperative_navigation_v0], ids=lambda m: m.NAME)
+def test_pettingzoo_render_test_headless(module, monkeypatch: pytest.MonkeyPatch) -> None:
+    pytest.importorskip("pygame")
+    from pettingzoo.test import render_test
+
+    monkeypatch.setenv("SDL_VIDEODRIVER", "dummy")  # a window nobody sees
+    render_test(module.env)  # both modes: rgb_array frames, and None from human
+
+
+def test_human_window_shows_the_frame(monkeypatch: pytest.MonkeyPatch) -> None:
+    pytest.importorskip("pygame")
+    monkeypatch.setenv("SDL_VIDEODRIVER", "dummy")
+    human, picture = _env(render_mode="human", max_cycles=5), _env(max_cycles=5)
+    human.reset(seed=3)
+    picture.reset(seed=3)
+    for _ in range(2):
+        actions = {a: np.full(2, 0.5) for a in human.agents}
+        human.step(actions)
+        picture.step(actions)
+    assert human.render() is None and human._window.is_open
+    np.testing.assert_array_equal(human._window.pixels(), picture.render())
+    human.close()
+    assert human._window is None  # closed
+    vec = envs.make_vec("CooperativeCollection-v0", n_envs=2, render_mode="human")
+    vec.reset(seed=0)
+    assert vec.render(1) is None and vec._window.is_open
+    vec.close()
 
 
 def test_rollout_frames_and_save_gif(tmp_path: Path) -> None:
@@ -55,10 +179,11 @@ def test_rollout_frames_and_save_gif(tmp_path: Path) -> None:
 
     frames_still = render.rollout_frames(env, still, seed=1, max_steps=3)
     assert len(frames_still) == 4 and calls[0] == ["agent_0", "agent_1", "agent_2"]
-    np.testing.assert_array_equal(frames_still[0], frames_still[-1])  # at rest with zero force: nothing moves
+    # At rest with zero force nothing moves: only the header (step, reward) changes.
+    np.testing.assert_array_equal(frames_still[0][HEADER_PX:], frames_still[-1][HEADER_PX:])
     path = render.save_gif(frames, tmp_path / "sub" / "ep.gif", fps=10)
     read = imageio.mimread(path)
-    assert len(read) >= 2 and read[0].shape[:2] == (300, 300)
+    assert len(read) >= 2 and read[0].shape[:2] == (480, 480)
     with pytest.raises(ValueError, match="render_mode='rgb_array'"):
         render.rollout_frames(envs.make("CooperativeCollection-v0"))
     with pytest.raises(ValueError, match="at least one frame"):

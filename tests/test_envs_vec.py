@@ -39,7 +39,7 @@ def test_interface(env_id: str) -> None:
     # Unfinished worlds: the terminal observation is the returned observation (a separate array).
     np.testing.assert_array_equal(info["terminal_observation"], obs["agent_0"])
     assert info["terminal_observation"] is not obs["agent_0"] and terms["agent_0"] is not terms["agent_1"]
-    assert vec.render(4).shape == (300, 300, 3)
+    assert vec.render(4).shape == (480, 480, 3)
 
 
 def _compare_with_singles(env_id: str, n_envs: int, seed: int, steps: int, **kwargs) -> tuple[int, int, int]:
