@@ -20,7 +20,7 @@ from stable_baselines3.common.noise import ActionNoise
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.utils import configure_logger
 
-from sb3_br.common import checks, remote, save_load
+from sb3_br.common import remote, save_load
 from sb3_br.common.agent_view import AgentSpaceEnv, PendingRows, PrefixedLogger
 from sb3_br.common.layout import AgentLayout
 from sb3_br.common.rng import AgentRNG
@@ -168,9 +168,6 @@ class TeamAlgorithm(TeamRollout):
             if key in kwargs:
                 raise ValueError(f"{key!r} is a team-level argument; pass it to the team, not per agent ({agent!r}).")
         kwargs.pop("stats_window_size", None)
-        # Every setting once, here, whoever gave it (API, YAML, CLI): one line naming the agent and the key.
-        checks.check_learner_kwargs(type(self).__name__, self.learner_class, agent, kwargs,
-                                    self.action_spaces.get(agent))
         return _own_copy(kwargs)
 
     def _setup_model(self) -> None:
@@ -344,8 +341,8 @@ class TeamAlgorithm(TeamRollout):
             if team.env is not None:
                 space_env = AgentSpaceEnv(team.observation_spaces[name], team.action_spaces[name], team.n_envs, name)
             # SB3's load puts its kwargs on the learner as they are: each agent gets its own copy.
-            team.agents[name] = save_load.load_learner(  # a damaged member: one line naming it and the agent
-                team.learner_class, saved, name, env=space_env, device=device, **_own_copy(kwargs)
+            team.agents[name] = team.learner_class.load(
+                io.BytesIO(saved.agent_files[name]), env=space_env, device=device, **_own_copy(kwargs)
             )
         team.set_logger(team.logger)
         team._eval_mode()
