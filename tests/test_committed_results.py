@@ -45,3 +45,35 @@ def test_study_reports_are_regenerated_from_the_committed_records(config, tmp_pa
         assert path.read_text() == (committed / path.name).read_text(), f"{committed / path.name} is stale"
     for path in written.values():
         assert (committed / path.name).is_file(), f"{committed / path.name} is not committed"
+
+
+# The studies rerun with the evaluation sized to rank algorithms: every record of theirs must carry it.
+RANKING_STUDIES = ("ablation", "benchmark", "consensus", "anchor")
+MIN_EVAL_EPISODES, MIN_FINAL_EPISODES = 50, 200
+
+
+@pytest.mark.parametrize("name", RANKING_STUDIES)
+def test_ranking_studies_records_carry_the_sized_evaluation(name):
+    """Each committed record of the ranking studies was made with >= 50 greedy episodes per evaluation
+    point and a final evaluation of >= 200 episodes, and stores the final numbers and both AUCs."""
+    import json
+
+    import numpy as np
+
+    from sb3_br.zoo.run_summary import RunSummary
+
+    records = ROOT / "docs" / "results" / name
+    for path in sorted(records.rglob("seed_*.json")) if records.is_dir() else []:
+        data = json.loads(path.read_text())
+        summary = RunSummary.from_dict(data, source=str(path))
+        assert summary.eval_episodes is not None and summary.eval_episodes >= MIN_EVAL_EPISODES, path
+        assert summary.final_episodes >= MIN_FINAL_EPISODES, path
+        assert summary.auc_success is not None and summary.auc_return is not None, path
+        hyperparams = data["settings"]["hyperparams"]
+        assert hyperparams["eval_episodes"] >= MIN_EVAL_EPISODES and hyperparams["final_eval_episodes"] >= 200, path
+        npz = summary.evaluations_path(path)
+        assert npz is not None
+        with np.load(npz) as ev:
+            assert ev["results"].shape[1] == summary.eval_episodes, path
+            assert len(ev["final_successes"]) == summary.final_episodes, path
+            assert float(ev["final_successes"].mean()) == pytest.approx(summary.success_rate), path

@@ -1,0 +1,218 @@
+"""Studies that can tell two algorithms apart: paired comparisons, their power, the areas under the
+curves, and the evaluation sized for the question (many episodes on batched worlds, a final one)."""
+
+from __future__ import annotations
+
+import math
+import pathlib
+
+import numpy as np
+import pytest
+import yaml
+from scipy import stats as scipy_stats
+
+import envs
+from sb3_br.common.callbacks import TeamEvalCallback
+from sb3_br.common.evaluation import RandomTeam, evaluate_team, evaluate_team_spread, world_seeds
+from sb3_br.zoo.paired import NO_DIFFERENCE, detectable_difference, paired_difference, paired_section
+from sb3_br.zoo.run_summary import RunSummary, area_under_curve, summary_from_evaluations
+from sb3_br.zoo.study import load_study
+from sb3_br.zoo.utils import ZooError
+
+REPS = 4000
+
+
+def _summary(label: str, seed: int, success: float, ret: float = -100.0, auc: float | None = 0.1) -> RunSummary:
+    return RunSummary(label=label, setting="s", seed=seed, success_rate=success, team_return=ret, d_ev=0, d_ex=0,
+                      agents=("agent_0",), agent_returns=(ret,), wall_time_s=1.0, n_timesteps=1000, final_k=5,
+                      n_evaluations=5, final_episodes=200, eval_episodes=50, auc_success=auc, auc_return=ret)
+
+
+def test_a_known_paired_difference_is_covered_and_ranked() -> None:
+    """Variant = reference + 0.1 + small per-seed noise: the interval covers 0.1, excludes 0, and
+    every seed is ahead, although the seed-to-seed spread (0.3) is three times the difference."""
+    rng = np.random.default_rng(0)
+    reference = {s: float(v) for s, v in enumerate(rng.normal(0.3, 0.3, 10))}
+    variant = {s: reference[s] + 0.1 + float(rng.normal(0, 0.01)) for s in reference}
+    diff = paired_difference(variant, reference, reps=REPS)
+    assert diff is not None
+    assert diff.low <= 0.1 <= diff.high
+    assert diff.measurable and diff.ahead == 10 and diff.n == 10
+    assert NO_DIFFERENCE not in diff.text()
+    # Unpaired, the same numbers are indistinguishable: Welch's test cannot tell them apart.
+    assert scipy_stats.ttest_ind(list(variant.values()), list(reference.values()), equal_var=False).pvalue > 0.3
+
+
+def test_no_difference_is_printed_as_none() -> None:
+    """Variant and reference from the same distribution: the interval contains 0 and the text says
+    'no measurable difference' instead of ranking them; identical runs give exactly [0, 0]."""
+    rng = np.random.default_rng(1)
+    reference = {s: float(v) for s, v in enumerate(rng.normal(0.3, 0.1, 10))}
+    variant = {s: float(v) for s, v in enumerate(rng.normal(0.3, 0.1, 10))}
+    diff = paired_difference(variant, reference, reps=REPS)
+    assert diff is not None and not diff.measurable
+    assert diff.text().startswith(NO_DIFFERENCE)
+    same = paired_difference(reference, reference, reps=REPS)
+    assert same is not None and (same.mean, same.low, same.high, same.ahead) == (0.0, 0.0, 0.0, 0)
+    assert same.text(3) == f"{NO_DIFFERENCE} (+0.000 [+0.000, +0.000], 0/10 ahead)"
+
+
+def test_pairing_uses_the_shared_seeds_only_and_is_seeded() -> None:
+    reference = {0: 0.1, 1: 0.2, 2: 0.3}
+    variant = {1: 0.5, 2: 0.6, 3: 0.9}
+    diff = paired_difference(variant, reference, reps=REPS)
+    assert diff is not None and diff.n == 2 and diff.mean == pytest.approx(0.3)
+    assert paired_difference(variant, reference, reps=REPS) == diff
+    assert paired_difference({5: 1.0}, reference) is None
+
+
+def test_detectable_difference_by_hand() -> None:
+    """(t_0.975 + t_0.8) s / sqrt(n) with n - 1 degrees of freedom, by hand for n = 4."""
+    d = [0.1, -0.1, 0.3, 0.1]
+    s = np.std(d, ddof=1)
+    expected = (scipy_stats.t.ppf(0.975, 3) + scipy_stats.t.ppf(0.8, 3)) * s / 2.0
+    assert detectable_difference(d) == pytest.approx(expected)
+    assert math.isnan(detectable_difference([0.2]))
+    # More seeds of the same spread detect smaller differences.
+    rng = np.random.default_rng(2)
+    assert detectable_difference(rng.normal(0, 1, 40)) < detectable_difference(rng.normal(0, 1, 5))
+
+
+def test_the_stated_detectable_difference_is_what_the_seeds_detect() -> None:
+    """Simulated: a true difference equal to the stated detectable one is found in about 80% of
+    repeated studies, one a quarter of it far less often: the number means what it says."""
+    rng = np.random.default_rng(3)
+    n, sd = 10, 0.1
+    stated = float(np.mean([detectable_difference(rng.normal(0, sd, n)) for _ in range(200)]))
+
+    def found(true_diff: float) -> float:
+        hits = 0
+        for _ in range(150):
+            ref = {s: float(v) for s, v in enumerate(rng.normal(0, 1, n))}
+            var = {s: ref[s] + true_diff + float(rng.normal(0, sd)) for s in ref}
+            diff = paired_difference(var, ref, reps=500, seed=int(rng.integers(1 << 30)))
+            hits += bool(diff is not None and diff.measurable)
+        return hits / 150
+
+    assert 0.65 <= found(stated) <= 0.97
+    assert found(stated / 4) < 0.35
+
+
+def test_paired_section_lists_every_variant_against_the_reference() -> None:
+    runs = [_summary("ref", s, 0.1 + 0.01 * s) for s in range(6)]
+    runs += [_summary("better", s, 0.3 + 0.01 * s, auc=None) for s in range(6)]
+    runs += [_summary("same", s, 0.1 + 0.01 * s) for s in range(6)]
+    text = paired_section(runs, "ref", ["ref", "better", "same"], ["s"], reps=REPS)
+    rows = {line.split(" | ")[0].strip("| "): line for line in text.splitlines() if line.startswith("| ")}
+    assert "+0.200 [+0.200, +0.200], 6/6 ahead" in rows["better"]
+    assert rows["same"].count(NO_DIFFERENCE) == 4  # all four metrics
+    assert "| — |" in rows["better"]  # no AUC in those records: no comparison, not a zero
+    assert "ref" not in rows  # the reference is not compared with itself
+    assert "go undetected with these seeds" in text
+
+
+def test_area_under_curve_by_hand() -> None:
+    """Curve 0 at t=100, 1 at t=300, run of 400: held 0 on [0, 100], ramp to 1 on [100, 300] (area
+    100), held 1 on [300, 400] (area 100): (0 + 100 + 100) / 400 = 0.5."""
+    assert area_under_curve(np.array([100, 300]), np.array([0.0, 1.0]), 400) == pytest.approx(0.5)
+    assert area_under_curve(np.array([50]), np.array([0.3]), 1000) == pytest.approx(0.3)
+    with pytest.raises(ValueError, match="as many values"):
+        area_under_curve(np.array([1, 2]), np.array([0.0]), 10)
+
+
+def _evaluations(final: bool) -> dict[str, np.ndarray]:
+    successes = np.zeros((3, 50), dtype=bool)
+    successes[1, :10] = True
+    successes[2, :25] = True
+    results = np.full((3, 50, 2), -80.0)
+    results[2] = -60.0
+    ev = {"timesteps": np.array([100, 200, 300]), "results": results, "ep_lengths": np.full((3, 50), 25),
+          "successes": successes, "episodes": np.array([2, 4, 6]), "d_ex": np.array([0, 1, 2]),
+          "d_ev": np.cumsum(successes.sum(axis=1)), "agents": np.array(["agent_0", "agent_1"])}
+    if final:
+        final_successes = np.zeros(200, dtype=bool)
+        final_successes[:150] = True
+        ev.update(final_results=np.full((200, 2), -50.0), final_successes=final_successes,
+                  final_ep_lengths=np.full(200, 25), final_agent_ep_lengths=np.full((200, 2), 25))
+    return ev
+
+
+def test_a_record_takes_its_final_numbers_from_the_final_evaluation() -> None:
+    summary = summary_from_evaluations(_evaluations(final=True), "x", "s", 0, n_timesteps=300)
+    assert (summary.final_episodes, summary.eval_episodes) == (200, 50)
+    assert summary.success_rate == pytest.approx(0.75) and summary.team_return == pytest.approx(-50.0)
+    assert summary.agent_returns == (-50.0, -50.0)
+    assert summary.last_k_success == pytest.approx(35 / 150)  # the old score, kept beside it
+    # Success 0, 0.2, 0.5 at 100, 200, 300 of 300 timesteps: (0*100 + 0.1*100 + 0.35*100) / 300.
+    assert summary.auc_success == pytest.approx(0.15)
+    old = summary_from_evaluations(_evaluations(final=False), "x", "s", 0)
+    assert old.final_episodes == 0 and old.success_rate == pytest.approx(35 / 150)
+    assert RunSummary.from_dict(summary.to_dict()) == summary
+
+
+def test_world_seeds_are_streams_of_their_own() -> None:
+    a, b = world_seeds(7, 50), world_seeds(7, 50, stream=1)
+    assert len(set(a)) == 50 and not set(a) & set(b)
+    assert world_seeds(7, 50) == a and world_seeds(8, 50) != a
+    assert world_seeds(7, 10) == a[:10]  # the first worlds are the same whatever the batch size
+
+
+def test_a_spread_evaluation_plays_every_episode_on_batched_worlds() -> None:
+    env = envs.make_vec("CooperativeCollection-v0", 10, n_agents=2, max_cycles=10)
+    team = RandomTeam(env, seed=0)
+    result = evaluate_team_spread(team, env, seed=3, n_eval_episodes=25)
+    assert len(result.successes) == 25 and result.episode_rewards.shape == (25, 2)
+    # Each world b starts from its own seed: the same as resetting it with world_seeds directly.
+    again = evaluate_team(RandomTeam(env, seed=0), env, 25, seed=world_seeds(3, 10))
+    np.testing.assert_array_equal(result.episode_rewards, again.episode_rewards)
+    other = evaluate_team_spread(RandomTeam(env, seed=0), env, seed=3, n_eval_episodes=25, stream=1)
+    assert not np.array_equal(result.episode_rewards, other.episode_rewards)
+
+
+def test_the_callback_spreads_evaluations_and_records_the_final_one(tmp_path: pathlib.Path) -> None:
+    from sb3_br import BRTD3
+
+    train = envs.make_vec("CooperativeCollection-v0", 2, n_agents=2, max_cycles=10)
+    evaluation = envs.make_vec("CooperativeCollection-v0", 8, n_agents=2, max_cycles=10)
+    model = BRTD3("MlpPolicy", train, seed=0, learning_starts=20, batch_size=16, buffer_size=200,
+                  gradient_steps=1, policy_kwargs={"net_arch": [16]})
+    callback = TeamEvalCallback(evaluation, n_eval_episodes=12, eval_freq=0, eval_every_episodes=4,
+                                log_path=tmp_path, eval_seed=100, verbose=0, eval_worlds=8)
+    model.learn(200, callback=callback)
+    callback.final_evaluation(40, seed=500)
+    ev = dict(np.load(tmp_path / "evaluations.npz"))
+    assert ev["results"].shape == (callback.n_evaluations, 12, 2) and callback.n_evaluations >= 3
+    assert ev["final_results"].shape == (40, 2) and ev["final_successes"].shape == (40,)
+    assert int(ev["final_seed"]) == 500
+    # The final evaluation is the final model on worlds world_seeds(500, 8, stream=1): replay it.
+    replay = evaluate_team_spread(model, evaluation, 500, 40, stream=1)
+    np.testing.assert_array_equal(replay.episode_rewards, ev["final_results"])
+
+
+def _study_file(tmp_path: pathlib.Path, **changes: object) -> pathlib.Path:
+    study = {"name": "t", "seeds": [0, 1], "settings": [{"name": "s", "env": "Collection3-v0"}],
+             "variants": [{"name": "a", "algo": "br_td3-d"}, {"name": "b", "algo": "itd3"}], **changes}
+    path = tmp_path / "t.yml"
+    path.write_text(yaml.safe_dump(study))
+    return path
+
+
+def test_study_evaluation_keys_reference_and_their_errors(tmp_path: pathlib.Path) -> None:
+    study = load_study(_study_file(tmp_path, eval_episodes=50, eval_worlds=50, final_eval_episodes=200,
+                                   reference="b"))
+    assert study.reference == "b"
+    assert {k: study.hyperparams[k] for k in ("eval_episodes", "eval_worlds", "final_eval_episodes")} == {
+        "eval_episodes": 50, "eval_worlds": 50, "final_eval_episodes": 200}
+    assert load_study(_study_file(tmp_path)).reference == "a"  # default: the first variant
+    with pytest.raises(ZooError, match=r"'reference' must name one of the variants \(a, b\), got 'c'"):
+        load_study(_study_file(tmp_path, reference="c"))
+    with pytest.raises(ZooError, match="'eval_worlds' is given twice"):
+        load_study(_study_file(tmp_path, eval_worlds=5, hyperparams={"eval_worlds": 5}))
+
+
+def test_study_variants_flag_names_an_unknown_variant(tmp_path: pathlib.Path) -> None:
+    from sb3_br.zoo.study import StudyOptions, plan_study
+
+    path = _study_file(tmp_path)
+    with pytest.raises(ZooError, match=r"--variants: 'z' is not a variant of .*known: a, b"):
+        plan_study(load_study(path), StudyOptions(config=str(path), variants=["z"]))
