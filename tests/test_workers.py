@@ -13,7 +13,7 @@ import time
 import pytest
 from zoo_helpers import ROOT, cli_env
 
-from sb3_br.zoo.workers import set_parent_death_signal
+from sb3_br.common.parent_watch import set_parent_death_signal
 
 pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads the process tree from /proc")
 

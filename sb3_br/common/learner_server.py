@@ -24,6 +24,7 @@ from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 
 from sb3_br.common.agent_view import AgentSpaceEnv, store_row
 from sb3_br.common.layout import AgentLayout
+from sb3_br.common.parent_watch import watch_parent
 
 Row = tuple[Any, ...]
 Spaces = tuple[spaces.Space, spaces.Space, int]
@@ -145,9 +146,6 @@ def serve(conn: Any, parent_pid: int, use_prctl: bool) -> None:
     pickled by value (no shared memory). The worker ends with its parent and ignores Ctrl-C, which the
     parent handles (and then closes the worker). The process exits when the loop ends.
     """
-    # Imported here: the zoo's package is only needed once a worker runs.
-    from sb3_br.zoo.workers import watch_parent
-
     watch_parent(parent_pid, use_prctl=use_prctl)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     server = LearnerServer()

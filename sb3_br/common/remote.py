@@ -8,7 +8,7 @@ or set its replay buffer, close. Three kinds (``learners=`` of the team):
   after another: the loop as it always was, with the same numbers.
 - ``"process"`` (:class:`ProcessHandle`): the learner, its buffer and its training live in a
   ``spawn`` worker process (:func:`~sb3_br.common.learner_server.serve`), reached over a pipe;
-  the worker ends with its parent (:func:`~sb3_br.zoo.workers.watch_parent`).
+  the worker ends with its parent (:func:`~sb3_br.common.parent_watch.watch_parent`).
 - ``"ray"`` (:class:`~sb3_br.common.remote_ray.RayHandle`): the same worker code
   (:class:`~sb3_br.common.learner_server.LearnerServer`) as a Ray actor (``num_cpus=1``), so the
   learners can sit on other machines of a Ray cluster.

@@ -12,6 +12,7 @@ from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 
 from sb3_br.common.layout import AgentLayout
 from sb3_br.common.learner_server import LearnerServer
+from sb3_br.common.ray_address import probe_address
 from sb3_br.common.remote import RemoteHandle
 
 # Seconds a Ray actor may wait for a free CPU of its cluster before the team gives up.
@@ -83,13 +84,7 @@ def connect_ray(address: str | None, n_agents: int) -> Any:
         raise ValueError("learners='ray' needs Ray, which is not installed: pip install 'sb3-br[ray]'") from None
     if address is not None:
         # The grid commands' probe (TCP, then one GCS call): the same check for --ray-address and ray_address.
-        from sb3_br.zoo.ray_backend import probe_address
-        from sb3_br.zoo.utils import ZooError
-
-        try:
-            probe_address(address)
-        except ZooError as exc:
-            raise ValueError(str(exc).replace("--ray-address", "ray_address", 1)) from None
+        probe_address(address, "ray_address")
     quiet = {"log_to_driver": False, "logging_level": logging.ERROR}
     if ray.is_initialized():
         current = ray.get_runtime_context().gcs_address

@@ -34,13 +34,12 @@ from collections.abc import Iterator
 from types import TracebackType
 from typing import Any
 
+from sb3_br.common import ray_address
 from sb3_br.zoo.reproduce import Record, RunSpec, run_one
 from sb3_br.zoo.run_summary import RunSummary, atomic_write
 from sb3_br.zoo.utils import ZooError, write_text
 
 BACKENDS = ("local", "ray")
-PROBE_TIMEOUT_S = 3.0
-GCS_PROBE_METHOD = "/ray.rpc.NodeInfoGcsService/GetClusterId"
 RAY_EXTRA = "pip install 'sb3-br[ray]'"
 # How long one ray.wait blocks: short enough that Ctrl-C and SIGTERM are handled at once.
 WAIT_S = 1.0
@@ -57,12 +56,10 @@ def import_ray() -> Any:
 
 def parse_address(address: str) -> tuple[str, int]:
     """``(host, port)`` of ``HOST:PORT`` (an IPv6 host in brackets); ``ZooError`` otherwise."""
-    host, sep, port = address.rpartition(":")
-    host = host.removeprefix("[").removesuffix("]")
-    if not sep or not host or not port.isdigit() or not 0 < int(port) < 65536:
-        raise ZooError(f"--ray-address {address!r}: expected HOST:PORT, the head node's GCS address "
-                       "(e.g. 10.0.0.1:6379, as 'ray start --head --port=6379' prints)")
-    return host, int(port)
+    try:
+        return ray_address.parse_address(address, "--ray-address")
+    except ray_address.RayAddressError as exc:
+        raise ZooError(str(exc)) from None
 
 
 def check_backend(backend: str, address: str | None, need_ray: bool = True) -> None:
@@ -80,41 +77,16 @@ def check_backend(backend: str, address: str | None, need_ray: bool = True) -> N
         import_ray()
 
 
-def probe_address(address: str, timeout_s: float = PROBE_TIMEOUT_S) -> None:
-    """Check that a Ray head answers at ``address`` (TCP connect, then one GCS call), within ``timeout_s`` each.
+def probe_address(address: str, timeout_s: float = ray_address.PROBE_TIMEOUT_S) -> None:
+    """Check that a Ray head answers at ``address`` (:func:`sb3_br.common.ray_address.probe_address`).
 
     ``ray.init`` on a closed port retries for minutes; this turns that into a one-line ``ZooError``
     saying what was tried.
     """
-    host, port = parse_address(address)
     try:
-        with socket.create_connection((host, port), timeout=timeout_s):
-            pass
-    except OSError as exc:
-        reason = f"no answer within {timeout_s:g} s" if isinstance(exc, TimeoutError) else (exc.strerror or str(exc))
-        raise ZooError(f"--ray-address {address}: cannot reach a Ray cluster there (TCP connection to "
-                       f"{host}:{port} failed: {reason}); start its head with "
-                       f"'ray start --head --port={port}' or fix the address") from None
-    import grpc  # a dependency of ray[default]
-
-    target = f"[{host}]:{port}" if ":" in host else f"{host}:{port}"
-    # No HTTP proxy: the cluster's GCS is reached directly, as Ray itself does.
-    channel = grpc.insecure_channel(target, options=[("grpc.enable_http_proxy", 0)])
-    # One call every GCS serves; its empty request is b"". A token-protected cluster (Ray's default)
-    # refuses this unauthenticated call, which still proves a GCS answered: ray.init sends the token.
-    call = channel.unary_unary(GCS_PROBE_METHOD, request_serializer=bytes, response_deserializer=bytes)
-    try:
-        call(b"", timeout=timeout_s)
-    except grpc.RpcError as exc:
-        code = exc.code() if isinstance(exc, grpc.Call) else None
-        if code != grpc.StatusCode.UNAUTHENTICATED:
-            detail = exc.details() if isinstance(exc, grpc.Call) else str(exc)
-            raise ZooError(f"--ray-address {address}: {host}:{port} accepts connections but is not a Ray cluster's "
-                           f"GCS (its {GCS_PROBE_METHOD.rsplit('/', 1)[1]} call answered "
-                           f"{getattr(code, 'name', code)}: {detail}); give the head's GCS port "
-                           "('ray start --head --port=PORT')") from None
-    finally:
-        channel.close()
+        ray_address.probe_address(address, "--ray-address", timeout_s)
+    except ray_address.RayAddressError as exc:
+        raise ZooError(str(exc)) from None
 
 
 @dataclasses.dataclass(frozen=True)

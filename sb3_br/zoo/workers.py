@@ -5,70 +5,23 @@ task and then block forever on the call queue. :func:`worker_pool` closes both w
 
 - ``SIGTERM`` to the parent: its handler terminates the pool's processes and exits with status
   ``128 + SIGTERM`` (143), as a shell reports a process ended by that signal.
-- ``kill -9`` of the parent (no handler can run): each worker watches its parent. On Linux the
-  kernel sends it ``SIGTERM`` when the parent dies (``prctl(PR_SET_PDEATHSIG)``); everywhere a
-  daemon thread polls ``os.getppid()`` and ends the worker once it no longer names the parent (an
-  orphan is adopted by init or a subreaper), which also covers a parent that died before
-  ``prctl`` was called.
+- ``kill -9`` of the parent (no handler can run): each worker watches its parent
+  (:func:`~sb3_br.common.parent_watch.watch_parent`, shared with the learner workers).
 """
 
 from __future__ import annotations
 
 import contextlib
-import ctypes
-import ctypes.util
 import multiprocessing
 import os
 import signal
-import sys
 import threading
 import time
 from collections.abc import Iterator
 from concurrent.futures import ProcessPoolExecutor
 from typing import Any
 
-PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
-ORPHAN_EXIT_STATUS = 128 + signal.SIGTERM  # what the worker would report had the kernel's SIGTERM ended it
-POLL_S = 0.5
-
-
-def set_parent_death_signal(signum: int = signal.SIGTERM) -> bool:
-    """Ask the kernel to send ``signum`` to this process when its parent dies (Linux only).
-
-    :param signum: the signal to receive
-    :return: whether the request was accepted (``False`` off Linux or without a C library)
-    """
-    if not sys.platform.startswith("linux"):
-        return False
-    try:
-        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
-        return libc.prctl(PR_SET_PDEATHSIG, ctypes.c_ulong(signum), 0, 0, 0) == 0
-    except (OSError, AttributeError):
-        return False
-
-
-def _watch_parent(parent_pid: int, poll_s: float) -> None:
-    while os.getppid() == parent_pid:
-        time.sleep(poll_s)
-    # Nobody is left to read a result or a message: end at once, without waiting for the task.
-    os._exit(ORPHAN_EXIT_STATUS)
-
-
-def watch_parent(parent_pid: int, use_prctl: bool = True, poll_s: float = POLL_S) -> None:
-    """Pool initializer: end this worker when the process ``parent_pid`` (its parent) ends.
-
-    :param parent_pid: pid of the process that started the pool
-    :param use_prctl: also ask Linux for ``SIGTERM`` on the parent's death (``False``: the polling
-        thread alone, the portable path)
-    :param poll_s: seconds between two looks at ``os.getppid()``
-    """
-    # A SIG_IGN survives exec: make sure the parent's SIGTERM (and the kernel's) ends this worker.
-    signal.signal(signal.SIGTERM, signal.SIG_DFL)
-    if use_prctl:
-        set_parent_death_signal(signal.SIGTERM)
-    if os.getppid() != parent_pid:  # the parent died before prctl took effect
-        os._exit(ORPHAN_EXIT_STATUS)
-    threading.Thread(target=_watch_parent, args=(parent_pid, poll_s), name="sb3-br-parent-watch", daemon=True).start()
+from sb3_br.common.parent_watch import watch_parent
 
 
 def terminate_workers(pool: ProcessPoolExecutor, grace_s: float = 5.0) -> None:
@@ -100,7 +53,7 @@ def worker_pool(max_workers: int, use_prctl: bool = True) -> Iterator[ProcessPoo
     its workers are terminated first, so no task outlives the error.
 
     :param max_workers: number of worker processes
-    :param use_prctl: see :func:`watch_parent`
+    :param use_prctl: see :func:`~sb3_br.common.parent_watch.watch_parent`
     :return: the pool, as a context manager
     """
     # Fresh interpreters: no forked torch state, and the workers' parent is this very process.
