@@ -8,6 +8,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from sb3_br.common.checks import check_positive_int
 from sb3_br.common.vec_env import as_team_env
 
 
@@ -120,6 +121,7 @@ def evaluate_team(
     :param deterministic: greedy actions
     :param seed: reset seed of the evaluation env
     """
+    n_eval_episodes = check_positive_int("n_eval_episodes", n_eval_episodes, "evaluate_team")  # 0 or -1 gave NaN means
     team_env = as_team_env(env)
     n_envs = team_env.num_envs
     targets = np.array([(n_eval_episodes + b) // n_envs for b in range(n_envs)])

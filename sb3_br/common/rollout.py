@@ -25,7 +25,7 @@ from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.type_aliases import MaybeCallback
 from stable_baselines3.common.utils import configure_logger
 
-from sb3_br.common import remote
+from sb3_br.common import checks, remote
 from sb3_br.common.agent_view import PendingRows, check_agents_may_leave, sample_action, store_step
 from sb3_br.common.episodes import RunningEpisodes, record_rollout
 from sb3_br.common.layout import AgentLayout
@@ -135,6 +135,8 @@ class TeamRollout:
         tb_log_name: str,
         progress_bar: bool,
     ) -> tuple[int, BaseCallback]:
+        # SB3 does nothing, silently, for 0 or a negative count.
+        total_timesteps = checks.check_positive_int("total_timesteps", total_timesteps, f"{type(self).__name__}.learn")
         if self.env is None:
             raise ValueError(f"{type(self).__name__} has no env: pass env= to load() or call set_env() first.")
         self.start_time = time.time_ns()

@@ -20,7 +20,7 @@ from stable_baselines3.common.noise import ActionNoise
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.utils import configure_logger
 
-from sb3_br.common import remote, save_load
+from sb3_br.common import checks, remote, save_load
 from sb3_br.common.agent_view import AgentSpaceEnv, PendingRows, PrefixedLogger
 from sb3_br.common.layout import AgentLayout
 from sb3_br.common.rng import AgentRNG
@@ -168,6 +168,9 @@ class TeamAlgorithm(TeamRollout):
             if key in kwargs:
                 raise ValueError(f"{key!r} is a team-level argument; pass it to the team, not per agent ({agent!r}).")
         kwargs.pop("stats_window_size", None)
+        # Every setting once, here, whoever gave it (API, YAML, CLI): one line naming the agent and the key.
+        checks.check_learner_kwargs(type(self).__name__, self.learner_class, agent, kwargs,
+                                    self.action_spaces.get(agent))
         return _own_copy(kwargs)
 
     def _setup_model(self) -> None:

@@ -1,0 +1,189 @@
+"""The learners' settings, checked once where the team builds them (API, YAML and CLI alike).
+
+SB3 takes ``gamma=2``, ``buffer_size=0`` or ``learn(total_timesteps=-5)`` without a word and fails
+much later (or never) on others: ``tau=5`` as "Action of 'agent_0' contains NaN or inf" thousands
+of steps on, ``batch_size=0`` as a reshape error, a 3-d ``NormalActionNoise`` on a 2-d action as a
+broadcast error. :func:`check_learner_kwargs` refuses such a setting before any learner exists,
+in one line naming the team class, the agent and the key; the zoo's ``make_model`` turns that
+``ValueError`` into its one-line error naming the config file. The ranges are the zoo schema's
+(``sb3_br.zoo.schema``), so a value refused in a YAML file is refused with the API too.
+"""
+
+from __future__ import annotations
+
+import difflib
+import inspect
+import math
+from collections.abc import Callable, Mapping
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from stable_baselines3.common.noise import ActionNoise, VectorizedActionNoise
+
+# Arguments only the best-response teams (BRTD3, BRSAC) take: a hint when another team gets one.
+BR_ONLY = ("teams", "opponents", "br_mode", "br_consensus", "cost_estimate", "use_native_critic", "use_best_response",
+           "br_anchor", "br_leader_gradient", "br_target")
+
+
+def _is_int(v: Any) -> bool:
+    return isinstance(v, (int, np.integer)) and not isinstance(v, (bool, np.bool_))
+
+
+def _is_real(v: Any) -> bool:
+    return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, (bool, np.bool_))
+
+
+def _number(low: float, high: float = math.inf, *, open_low: bool = False, integer: bool = False
+            ) -> Callable[[Any], str | None]:
+    """A finite number (an integer with ``integer``) in ``[low, high]`` (``(low, high]`` with ``open_low``):
+    ``None`` when ``v`` is one, else what was expected (the schema's wording)."""
+    kind = "an integer" if integer else "a number"
+    if high == math.inf:
+        what = f"{kind} {'>' if open_low else '>='} {low:g}"
+    else:
+        what = f"{kind} in {'(' if open_low else '['}{low:g}, {high:g}]"
+
+    def check(v: Any) -> str | None:
+        typed = _is_int(v) if integer else _is_real(v)
+        ok = typed and math.isfinite(float(v)) and (v > low if open_low else v >= low) and v <= high
+        return None if ok else what
+
+    return check
+
+
+def _learning_rate(v: Any) -> str | None:
+    if callable(v):
+        return None  # a schedule: SB3 calls it with the progress remaining
+    return _number(0.0, open_low=True)(v) and "a number > 0 or a schedule (a callable of the progress remaining)"
+
+
+def _train_freq(v: Any) -> str | None:
+    if _is_int(v) and v >= 1:
+        return None
+    ok = (isinstance(v, (tuple, list)) and len(v) == 2 and _is_int(v[0]) and v[0] >= 1
+          and str(getattr(v[1], "value", v[1])) in ("step", "episode"))
+    return None if ok else "a positive integer or (n >= 1, 'step' | 'episode')"
+
+
+def _ent_coef(v: Any) -> str | None:
+    if _is_real(v):
+        return _number(0.0)(v)
+    if v == "auto":
+        return None
+    if isinstance(v, str) and v.startswith("auto_"):
+        try:
+            initial = float(v[len("auto_"):])
+        except ValueError:
+            initial = math.nan
+        if math.isfinite(initial) and initial > 0:
+            return None
+    return "a number >= 0, 'auto' or 'auto_<initial value > 0>'"
+
+
+def _target_entropy(v: Any) -> str | None:
+    return None if v == "auto" or (_is_real(v) and math.isfinite(float(v))) else "a finite number or 'auto'"
+
+
+# Key -> check of the value (None: fits; else what was expected). Only keys a caller gave are checked.
+CHECKS: dict[str, Callable[[Any], str | None]] = {
+    "learning_rate": _learning_rate,
+    "buffer_size": _number(1, integer=True),
+    "learning_starts": _number(0, integer=True),
+    "batch_size": _number(1, integer=True),
+    "tau": _number(0.0, 1.0, open_low=True),  # 0 freezes the target networks, > 1 overshoots them
+    "gamma": _number(0.0, 1.0),
+    "train_freq": _train_freq,
+    "gradient_steps": _number(-1, integer=True),  # -1: as many as transitions collected (SB3)
+    "policy_delay": _number(1, integer=True),
+    "target_policy_noise": _number(0.0),
+    "target_noise_clip": _number(0.0),
+    "target_update_interval": _number(1, integer=True),
+    "ent_coef": _ent_coef,
+    "target_entropy": _target_entropy,
+    "sde_sample_freq": _number(-1, integer=True),
+    "n_steps": _number(1, integer=True),
+}
+
+
+def learner_parameters(learner_class: type) -> set[str]:
+    """The keyword arguments ``learner_class`` takes: its ``__init__``'s, and its bases' while they pass ``**kwargs`` on."""
+    names: set[str] = set()
+    for klass in learner_class.__mro__:
+        init = klass.__dict__.get("__init__")
+        if init is None or klass is object:
+            continue
+        params = inspect.signature(init).parameters.values()
+        names |= {p.name for p in params if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY)}
+        if not any(p.kind is p.VAR_KEYWORD for p in params):
+            break
+    return names - {"self"}
+
+
+def _noise_shape(noise: ActionNoise) -> tuple[int, ...] | None:
+    """The shape of one draw of ``noise`` (SB3's Gaussian and Ornstein-Uhlenbeck keep it in ``_mu``)."""
+    if isinstance(noise, VectorizedActionNoise):
+        noise = noise.base_noise
+    mu = getattr(noise, "_mu", None)
+    return None if mu is None else tuple(np.shape(mu))
+
+
+def check_action_noise(algo: str, agent: str, noise: Any, action_space: spaces.Box) -> None:
+    """Refuse an SB3 ``ActionNoise`` whose draws do not fit the agent's action (one line naming both shapes)."""
+    if noise is None or not isinstance(noise, ActionNoise):
+        return
+    shape = _noise_shape(noise)
+    if shape is None:
+        return  # a noise process of the caller's own: its draws are its business
+    try:
+        fits = np.broadcast_shapes(shape, action_space.shape) == tuple(action_space.shape)
+    except ValueError:
+        fits = False
+    if not fits:
+        raise ValueError(
+            f"{algo}, agent {agent!r}: action_noise draws shape {shape}, but the agent's action has shape "
+            f"{tuple(action_space.shape)}; build it as NormalActionNoise(np.zeros({int(np.prod(action_space.shape))}), ...) "
+            "or give each agent its own in agent_kwargs."
+        )
+
+
+def check_learner_kwargs(algo: str, learner_class: type, agent: str, kwargs: Mapping[str, Any],
+                         action_space: spaces.Box | None = None) -> None:
+    """Refuse a learner keyword argument the learner does not take, or a value out of its range.
+
+    :param algo: the team class's name (``"BRTD3"``), for the message
+    :param learner_class: the agent's SB3 learner class
+    :param agent: the agent the arguments are for
+    :param kwargs: the agent's learner keyword arguments (the team's, then its ``agent_kwargs``)
+    :param action_space: the agent's (normalized) action space, to check ``action_noise`` against
+    :raises ValueError: one line naming the team class, the agent and the key
+    """
+    accepted = learner_parameters(learner_class)
+    for key, value in kwargs.items():
+        if key not in accepted:
+            if key == "teams" and "agent_teams" in accepted:  # a br-AC team's own argument, given per agent
+                raise ValueError(f"'teams' is a team-level argument; pass teams= to the team, not per agent ({agent!r}).")
+            if key in BR_ONLY:
+                raise ValueError(f"{algo} has no {key!r}: it is an argument of the best-response teams "
+                                 f"(BRTD3, BRSAC) only (agent {agent!r}).")
+            close = difflib.get_close_matches(key, sorted(accepted), n=1)
+            hint = f"; did you mean {close[0]!r}?" if close else ""
+            raise ValueError(f"{algo}, agent {agent!r}: unknown argument {key!r} of its learner "
+                             f"{learner_class.__name__}{hint}")
+        check = CHECKS.get(key)
+        expected = check(value) if check is not None else None
+        if expected is not None:
+            raise ValueError(f"{algo}, agent {agent!r}: {key!r} must be {expected}, got {value!r}.")
+    if action_space is not None:
+        check_action_noise(algo, agent, kwargs.get("action_noise"), action_space)
+
+
+def check_positive_int(name: str, value: Any, owner: str = "") -> int:
+    """``value`` as an int when it is an integer >= 1; a one-line ``ValueError`` naming ``name`` otherwise.
+
+    For ``learn(total_timesteps=...)`` and ``evaluate_team(n_eval_episodes=...)``: SB3 does nothing
+    silently on 0 or a negative count, and an evaluation of no episodes averages to NaN.
+    """
+    if not _is_int(value) or value < 1:
+        raise ValueError(f"{owner + ': ' if owner else ''}{name} must be an integer >= 1, got {value!r}.")
+    return int(value)
