@@ -120,6 +120,52 @@ def load_team_zip(path: str | os.PathLike) -> TeamFile:
     return TeamFile(path, meta, state, agent_files)
 
 
+def load_learner(learner_class: type, saved: TeamFile, agent: str, **kwargs: Any) -> Any:
+    """Agent ``agent``'s learner from its SB3 zip in ``saved``: ``learner_class.load(..., **kwargs)``.
+
+    A damaged member of that zip (a cut-off ``policy.pth``, a ``data`` that is not JSON) is a
+    one-line ``ValueError`` naming the team file, the member and the agent, instead of torch's
+    ``PytorchStreamReader`` traceback or a ``JSONDecodeError``.
+    """
+    data = saved.agent_files[agent]
+    try:
+        return learner_class.load(io.BytesIO(data), **kwargs)
+    except Exception as exc:
+        member = _damaged_member(data)
+        if member is None:
+            raise  # not the file: e.g. an env that does not fit, which says so itself
+        first = next((line.strip() for line in str(exc).splitlines() if line.strip()), type(exc).__name__)
+        raise ValueError(f"{saved.path}: agents/{agent}.zip:{member} of agent {agent!r} is damaged, "
+                         f"the learner cannot be loaded ({type(exc).__name__}: {first})") from exc
+
+
+def _damaged_member(data: bytes) -> str | None:
+    """The first member of a learner's SB3 zip that cannot be what it should be (``data``: JSON;
+    ``*.pth``: torch's own zip, readable), or ``None`` when every member reads."""
+    try:
+        with zipfile.ZipFile(io.BytesIO(data)) as zf:
+            for name in zf.namelist():
+                try:
+                    content = zf.read(name)
+                except _DAMAGED:
+                    return name
+                if name == "data":
+                    try:
+                        json.loads(content)
+                    except (UnicodeDecodeError, json.JSONDecodeError):
+                        return name
+                elif name.endswith(".pth"):
+                    try:
+                        with zipfile.ZipFile(io.BytesIO(content)) as inner:
+                            if inner.testzip() is not None:
+                                return name
+                    except (*_DAMAGED, ValueError):
+                        return name
+    except _DAMAGED:
+        return "(the zip itself)"
+    return None
+
+
 @contextmanager
 def _open_zip(path: pathlib.Path, expected: str) -> Iterator[zipfile.ZipFile]:
     """``path`` opened as a zip, or a one-line ``ValueError`` saying it is not one (and what was expected)."""

@@ -344,8 +344,8 @@ class TeamAlgorithm(TeamRollout):
             if team.env is not None:
                 space_env = AgentSpaceEnv(team.observation_spaces[name], team.action_spaces[name], team.n_envs, name)
             # SB3's load puts its kwargs on the learner as they are: each agent gets its own copy.
-            team.agents[name] = team.learner_class.load(
-                io.BytesIO(saved.agent_files[name]), env=space_env, device=device, **_own_copy(kwargs)
+            team.agents[name] = save_load.load_learner(  # a damaged member: one line naming it and the agent
+                team.learner_class, saved, name, env=space_env, device=device, **_own_copy(kwargs)
             )
         team.set_logger(team.logger)
         team._eval_mode()
