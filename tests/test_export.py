@@ -12,9 +12,8 @@ import sys
 from typing import Any
 
 import numpy as np
-import onnx
-import onnxruntime as ort
 import pytest
+from extras import need
 from zoo_helpers import TINY_PARAMS, call_main
 
 import envs
@@ -22,6 +21,9 @@ import sb3_br
 from sb3_br.algos import ALGOS
 from sb3_br.common.export import box_from_spec, export_team, load_robot
 from sb3_br.zoo.cli import build_parser, main
+
+onnx = need("onnx", "export")
+ort = need("onnxruntime", "export")
 
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
 

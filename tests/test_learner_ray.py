@@ -6,12 +6,14 @@ from collections.abc import Iterator
 
 import numpy as np
 import pytest
-import ray
+from extras import need
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.noise import NormalActionNoise
 from team_helpers import TINY, assert_same_parameters, first_obs, make_env, parameters_of
 
 from sb3_br import BRTD3
+
+ray = need("ray", "ray")
 
 pytestmark = pytest.mark.usefixtures("one_torch_thread", "local_ray")
 

@@ -22,9 +22,11 @@ import sys
 import tempfile
 from collections.abc import Iterator
 
-import optuna
 import pytest
+from extras import need
 from zoo_helpers import TINY_ENV, call_main, cli_env
+
+optuna = need("optuna", "tune")
 
 ENSURE = "bash tests/scripts/ensure_postgres.sh"
 K = 3  # trials per worker

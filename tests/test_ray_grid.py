@@ -18,9 +18,11 @@ from collections.abc import Iterator
 
 import numpy as np
 import pytest
-import ray
 import yaml
+from extras import need
 from zoo_helpers import call_main, cli_env
+
+ray = need("ray", "ray")
 
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
 

@@ -4,12 +4,14 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from extras import need
 from gymnasium import spaces
-from mpe2 import simple_spread_v3
 from pettingzoo.utils.env import ParallelEnv
 
 import envs
 from sb3_br.common.vec_env import MultiAgentVecEnv
+
+simple_spread_v3 = need("mpe2.simple_spread_v3", "mpe")
 
 
 def spread(max_cycles: int = 5) -> ParallelEnv:

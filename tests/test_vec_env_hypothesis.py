@@ -13,15 +13,17 @@ from typing import Any
 
 import numpy as np
 import pytest
+from extras import need
 from gymnasium import spaces
 from hypothesis import given
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
-from mpe2 import simple_spread_v3
 from pettingzoo import ParallelEnv
 
 import envs
 from sb3_br.common.vec_env import _ACTION_TOLERANCE, MultiAgentVecEnv
+
+simple_spread_v3 = need("mpe2.simple_spread_v3", "mpe")
 
 B = 3  # worlds of the batched source
 

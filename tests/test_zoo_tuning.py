@@ -5,9 +5,9 @@ from __future__ import annotations
 import csv
 import pathlib
 
-import optuna
 import pytest
 import yaml
+from extras import need
 from zoo_helpers import TINY_ENV, call_main, popen_cli, run_cli
 
 from sb3_br.algos import ALGOS
@@ -15,6 +15,8 @@ from sb3_br.zoo.config import load_run_config
 from sb3_br.zoo.hyperparams_opt import HYPERPARAMS_SAMPLER
 from sb3_br.zoo.schema import validate_hyperparams
 from sb3_br.zoo.utils import redact
+
+optuna = need("optuna", "tune")
 
 # 200 steps, two pruning evaluations, no pruner: every trial must complete.
 TUNE = ["train", "--algo", "br_td3", "--env", "CooperativeCollection-v0", "-n", "200", "-f", "logs", "-optimize",

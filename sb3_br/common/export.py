@@ -48,6 +48,8 @@ if TYPE_CHECKING:
 __all__ = ["DEFAULT_OPSET", "box_from_spec", "export_team", "load_robot", "read_spec"]
 
 DEFAULT_OPSET = 17
+# What to install when onnx is missing (torch.onnx.export needs it; the robots need onnxruntime).
+EXPORT_EXTRA = "pip install 'sb3-br[export]'"
 INPUT_NAME = "obs"
 OUTPUT_NAME = "action"
 # An agent name becomes a file name: keep it to characters that are safe on every file system.
@@ -230,6 +232,15 @@ def agent_spec(model: TeamAlgorithm, name: str, opset: int) -> dict[str, Any]:
     }
 
 
+def require_onnx() -> None:
+    """Raise a one-line ``ImportError`` saying what to install when onnx is missing (torch's exporter
+    would fail deep inside with an ``OnnxExporterError`` traceback)."""
+    try:
+        import onnx  # noqa: F401
+    except ImportError:
+        raise ImportError(f"exporting to ONNX needs the onnx package, which is not installed: {EXPORT_EXTRA}") from None
+
+
 def export_team(model: TeamAlgorithm, folder: str | os.PathLike, opset: int = DEFAULT_OPSET) -> dict[str, pathlib.Path]:
     """Write every agent's actor as ``{folder}/{agent}.onnx`` and its description ``{agent}.json``.
 
@@ -243,6 +254,7 @@ def export_team(model: TeamAlgorithm, folder: str | os.PathLike, opset: int = DE
     """
     if isinstance(opset, bool) or not isinstance(opset, int) or opset < 9:
         raise ValueError(f"opset must be an integer of at least 9, got {opset!r}.")
+    require_onnx()
     for name in model.agent_names:
         if not _SAFE_NAME.fullmatch(name) or name in (".", ".."):
             raise ValueError(f"Agent {name!r}: its name must be a file name of letters, digits, '_', '.' or '-'.")

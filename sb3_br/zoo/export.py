@@ -53,7 +53,7 @@ def export_run(opts: ExportOptions) -> dict[str, pathlib.Path]:
         raise ZooError(str(exc)) from None
     try:
         paths = export_team(model, opts.output, opset=opts.opset)
-    except ValueError as exc:
+    except (ValueError, ImportError) as exc:  # a bad opset or folder, or onnx not installed: one line
         raise ZooError(str(exc)) from None
     print(f"Exported {path} ({type(model).__name__}, {model.num_timesteps} timesteps) to {opts.output}:")
     for agent, onnx_path in paths.items():
