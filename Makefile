@@ -10,9 +10,10 @@ STAMP := $(VENV)/.installed
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --upgrade pip
-	# torch first, pinned: this machine holds the 2.13.0 CPU build; an open-ended torch pulls CUDA.
+	# torch first, pinned: this machine holds the 2.13.0 CPU build; an open-ended torch pulls CUDA
+	# (and vmas, which asks for any torch, then keeps this one).
 	$(BIN)/python -m pip install -q torch==2.13.0
-	$(BIN)/python -m pip install -q -e ".[tests,tune,mpe,export,benchmark,ray,postgres,render]"
+	$(BIN)/python -m pip install -q -e ".[tests,tune,mpe,export,benchmark,ray,postgres,render,vmas]"
 	touch $(STAMP)
 
 demo: $(STAMP)

@@ -5,6 +5,7 @@ import envs
 env = envs.cooperative_collection_v0.parallel_env(n_agents=3)    # pettingzoo.ParallelEnv
 env = envs.make("CooperativeCollection-v0", static_goals=True)   # the same, by id
 vec = envs.make_vec("CooperativeCollection-v0", n_envs=64)       # 64 worlds, auto-reset
+vec = envs.make_vec("vmas:navigation", n_envs=32, n_agents=3)    # a VMAS batch (extra [vmas])
 ```
 
 ``ENV_IDS`` maps every env id to its module (``parallel_env``, ``env``, ``raw_env``, ``vec_env``).
@@ -35,18 +36,39 @@ def _module(env_id: str) -> ModuleType:
         raise ValueError(f"unknown env id {env_id!r}; known ids: {sorted(ENV_IDS)}") from None
 
 
-def make(env_id: str, **kwargs: Any) -> ParticleParallelEnv:
-    """The PettingZoo parallel env of ``env_id`` (one of :data:`ENV_IDS`) built with ``kwargs``."""
+VMAS_PREFIX = "vmas:"
+
+
+def _vmas_name(env_id: Any) -> str | None:
+    return env_id[len(VMAS_PREFIX) :] if isinstance(env_id, str) and env_id.startswith(VMAS_PREFIX) else None
+
+
+def make(env_id: str, **kwargs: Any) -> Any:
+    """The PettingZoo parallel env of ``env_id`` (one of :data:`ENV_IDS`, or ``"vmas:SCENARIO"``: one
+    VMAS world, :class:`envs.vmas_env.VmasParallelEnv`) built with ``kwargs``."""
+    scenario = _vmas_name(env_id)
+    if scenario is not None:
+        from envs.vmas_env import VmasParallelEnv
+
+        return VmasParallelEnv(scenario, **kwargs)
     return _module(env_id).parallel_env(**kwargs)
 
 
-def make_vec(env_id: str, n_envs: int, **kwargs: Any) -> VecParticleEnv:
-    """``n_envs`` worlds of ``env_id`` stepped together (:class:`VecParticleEnv`) built with ``kwargs``."""
+def make_vec(env_id: str, n_envs: int, **kwargs: Any) -> Any:
+    """``n_envs`` worlds of ``env_id`` stepped together, built with ``kwargs``: a :class:`VecParticleEnv`,
+    or for ``"vmas:SCENARIO"`` one VMAS batch (:class:`envs.vmas_env.VmasVecEnv`: keyword arguments
+    ``n_agents``, ``seed``, ``device``, ``max_steps`` and the scenario's own)."""
+    scenario = _vmas_name(env_id)
+    if scenario is not None:
+        from envs.vmas_env import VmasVecEnv
+
+        return VmasVecEnv(scenario, n_envs, **kwargs)
     return _module(env_id).vec_env(n_envs, **kwargs)
 
 
 __all__ = [
     "ENV_IDS",
+    "VMAS_PREFIX",
     "ParticleParallelEnv",
     "VecParticleEnv",
     "WorldConfig",

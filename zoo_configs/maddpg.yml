@@ -186,3 +186,59 @@ SimpleTag-v3:
   policy_kwargs: "dict(net_arch=[64, 64])"
   noise_type: normal
   noise_std: 0.1
+
+# ---------------------------------------------------------------------------------------------
+# VMAS scenarios (envs/vmas_env.py, docs/guides/vmas.md; extra [vmas]): 8 worlds stepped in one
+# torch call on the CPU, continuous actions within VMAS's own bounds (u_range), 100-step episodes
+# (max_cycles is VMAS's max_steps). The learner settings are Collection3-v0's, copied and not tuned
+# for VMAS: an `-optimize` search for MADDPG, whose settings every algorithm would then reuse as
+# the benchmark does, is still to be done. 10,000 timesteps (1,250 joint steps of 8 worlds, 100
+# episodes; about 4 minutes of one core for br_td3 on 4-agent transport), 5 evaluations of 10
+# episodes on 10 worlds at once (one 100-step batch each). Success flags
+# (envs.vmas_env.SUCCESS): navigation, every agent on its goal; transport, the package on its goal;
+# balance, the package on its goal and not on the ground; give_way, both agents on their goals.
+VmasNavigation-v0: &vmas
+  env_id: "vmas:navigation"
+  n_timesteps: 10000
+  policy: MlpPolicy
+  n_envs: 8
+  env_kwargs:
+    n_agents: 3
+    max_cycles: 100
+  eval_every_episodes: 20
+  eval_episodes: 10
+  eval_worlds: 10
+  learning_starts: 1000
+  batch_size: 128
+  buffer_size: 50000
+  train_freq: 8
+  gradient_steps: 4
+  gamma: 0.95
+  tau: 0.01
+  learning_rate: 0.001
+  policy_kwargs: "dict(net_arch=[64, 64])"
+  noise_type: normal
+  noise_std: 0.1
+
+# Three agents carry a package (mass 5) on a line to its goal; it must not fall.
+VmasBalance-v0:
+  <<: *vmas
+  env_id: "vmas:balance"
+  env_kwargs:
+    n_agents: 3
+    max_cycles: 100
+
+# Four agents push one heavy package (mass 50) onto its goal.
+VmasTransport-v0:
+  <<: *vmas
+  env_id: "vmas:transport"
+  env_kwargs:
+    n_agents: 4
+    max_cycles: 100
+
+# Two agents swap sides through a one-agent-wide passage: one must give way (the scenario has two agents).
+VmasGiveWay-v0:
+  <<: *vmas
+  env_id: "vmas:give_way"
+  env_kwargs:
+    max_cycles: 100

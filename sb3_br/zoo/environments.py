@@ -1,7 +1,8 @@
 """The one place where the zoo turns an env id into envs: ``train``, ``enjoy``, ``export`` and ``plot``.
 
-An env id is one of the project's particle worlds (``envs.ENV_IDS``) or ``mpe2:<name>``, one of
-mpe2's worlds (built with continuous actions, in [0, 1]: the team maps them at the env boundary).
+An env id is one of the project's particle worlds (``envs.ENV_IDS``), ``mpe2:<name>``, one of
+mpe2's worlds (built with continuous actions, in [0, 1]: the team maps them at the env boundary),
+or ``vmas:<scenario>``, a VMAS scenario (``envs.vmas_env``: a batch of worlds in one torch call).
 :func:`make_env` builds one world (a PettingZoo ``ParallelEnv``, what ``enjoy`` plays and renders),
 :func:`make_vec` the ``n_envs`` worlds a run trains and evaluates on: ``envs.make_vec`` for a
 particle world, SuperSuit copies (:class:`~sb3_br.common.vec_env.MultiAgentVecEnv`) for mpe2.
@@ -16,6 +17,7 @@ from typing import Any
 import envs
 
 MPE2_PREFIX = "mpe2:"
+VMAS_PREFIX = envs.VMAS_PREFIX
 
 
 def mpe2_module(env_id: str) -> ModuleType | None:
@@ -31,9 +33,12 @@ def mpe2_module(env_id: str) -> ModuleType | None:
 
 
 def known_env_id(env_id: Any) -> bool:
-    """Whether ``env_id`` is a project env id (``envs.ENV_IDS``) or ``mpe2:<name>`` of an installed mpe2 env."""
+    """Whether ``env_id`` is a project env id (``envs.ENV_IDS``), ``mpe2:<name>`` of an installed mpe2 env
+    or ``vmas:<scenario>`` (VMAS checks the scenario when the env is built, naming the extra it needs)."""
     if env_id in envs.ENV_IDS:
         return True
+    if isinstance(env_id, str) and env_id.startswith(VMAS_PREFIX):
+        return len(env_id) > len(VMAS_PREFIX)
     return isinstance(env_id, str) and env_id.startswith(MPE2_PREFIX) and mpe2_module(env_id) is not None
 
 
@@ -53,7 +58,7 @@ def make_env(env_id: str, render_mode: str | None = None, **kwargs: Any) -> Any:
     """
     if isinstance(env_id, str) and env_id.startswith(MPE2_PREFIX):
         return _mpe2(env_id).parallel_env(continuous_actions=True, render_mode=render_mode, **kwargs)
-    return envs.make(env_id, render_mode=render_mode, **kwargs)
+    return envs.make(env_id, render_mode=render_mode, **kwargs)  # vmas:<scenario> too: one world, VMAS's renderer
 
 
 def make_vec(env_id: str, n_envs: int, kwargs: dict[str, Any]) -> Any:

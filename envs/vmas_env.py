@@ -1,0 +1,524 @@
+"""VMAS worlds as batched team envs: ``envs.make_vec("vmas:SCENARIO", n_envs=B, ...)``.
+
+`VMAS <https://github.com/proroklab/VectorizedMultiAgentSimulator>`_ (the Vectorized Multi-Agent
+Simulator, ``pip install "sb3-br[vmas]"``) steps all B worlds of a batch in one torch call, on CPU
+or GPU. :class:`VmasVecEnv` holds one ``vmas.make_env(SCENARIO, num_envs=B,
+continuous_actions=True)`` and speaks the protocol of the particle worlds' batched env
+(:class:`~envs.vec_env.VecParticleEnv`), so that :class:`~sb3_br.common.vec_env.MultiAgentVecEnv`
+and every algorithm take it as they take ``envs.make_vec("CooperativeCollection-v0", ...)``:
+
+- ``reset(seed)`` → ``(obs, infos)``, ``obs[agent]`` float32 (B, obs_dim of that agent; agents may
+  differ). An int seed seeds the batch's stream (VMAS draws every world's start from one stream);
+  a sequence of B seeds starts world b from ``seed[b]`` alone (its first episode; later episodes
+  draw from the batch's stream, so :attr:`accepts_world_seeds` is False).
+- ``step(actions)``, ``actions[agent]`` (B, action_dim) within the agent's own bounds (VMAS's
+  ``u_range``, and [0, 1] for communication) → ``obs, rewards, terminations, truncations, infos``
+  with arrays of B rows. A world whose scenario says ``done()`` terminated; one that reached
+  ``max_steps`` (and did not terminate) is truncated. Finished worlds start their next episode in
+  the same step (``auto_reset=False`` keeps them as they ended): their row of ``obs`` is the first
+  observation of the new episode, ``infos[agent]["terminal_observation"]`` the true last one.
+  ``infos[agent]`` also holds the scenario's own ``info(agent)`` (numpy arrays, B rows) and, for
+  the scenarios of :data:`SUCCESS`, ``success`` (B,) bool.
+
+Torch and numpy meet only here: actions are one host-to-device copy per step, observations,
+rewards, flags and infos one device-to-host copy each. VMAS's random streams are the adapter's
+own: every call into VMAS runs with this env's torch, numpy and ``random`` states swapped in (VMAS
+keeps one set for all its envs in a process; with its own set, a train and an evaluation env, or
+the learners, do not shift each other's draws). On CUDA, VMAS draws from torch's CUDA generator,
+which ``reset(seed)`` seeds and which the learners share.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import difflib
+import numbers
+import random
+import warnings
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from pettingzoo import ParallelEnv
+
+VMAS_PREFIX = "vmas:"
+DEFAULT_MAX_STEPS = 100
+# Actions a hair outside their bounds are float32 rounding of the team's mapping from [-1, 1]: clipped.
+ACTION_TOLERANCE = 1e-5
+# Keyword arguments of vmas.make_env that the adapter sets itself.
+_RESERVED = ("continuous_actions", "multidiscrete_actions", "dict_spaces", "terminated_truncated", "wrapper",
+             "wrapper_kwargs", "clamp_actions", "grad_enabled", "num_envs")  # fmt: skip
+
+
+def _success_balance(scenario: Any) -> Any:
+    # done() is also True when the package fell: success is the package on its goal, off the ground.
+    return scenario.world.is_overlapping(scenario.package, scenario.package.goal) & ~scenario.on_the_ground
+
+
+# Scenarios whose success the adapter reports as infos[agent]["success"] (VMAS's own infos have no
+# such flag): read from the scenario's state after the step. Every other scenario reports none,
+# and a benchmark ranks it by the return.
+SUCCESS: dict[str, Callable[[Any], Any]] = {
+    "navigation": lambda scenario: scenario.done(),  # every agent within its radius of its goal
+    "transport": lambda scenario: scenario.done(),  # every package on its goal
+    "balance": _success_balance,  # the package on its goal, not on the ground
+    "give_way": lambda scenario: scenario.goal_reached,  # both agents on their goals
+}
+
+
+def import_vmas() -> Any:
+    """``import vmas``, or an ``ImportError`` naming the extra that installs it."""
+    try:
+        import vmas
+    except ImportError as exc:
+        raise ImportError(
+            'VMAS worlds need the vmas package: pip install "sb3-br[vmas]" (install torch first, '
+            "so that vmas does not pull another torch)"
+        ) from exc
+    return vmas
+
+
+def known_scenarios() -> list[str]:
+    """VMAS's scenario names: its own, its MPE ports and its debug scenarios."""
+    vmas = import_vmas()
+    return sorted({*vmas.scenarios, *vmas.mpe_scenarios, *vmas.debug_scenarios})
+
+
+def _check_scenario(name: Any) -> str:
+    if not isinstance(name, str) or not name:
+        raise ValueError(f"VMAS scenario must be a name, e.g. 'vmas:navigation', got {name!r}")
+    known = known_scenarios()
+    if name not in known:
+        close = difflib.get_close_matches(name, known, n=3)
+        hint = f"; did you mean {', '.join(repr(c) for c in close)}?" if close else ""
+        raise ValueError(f"unknown VMAS scenario {name!r}{hint} Known: {', '.join(known)}")
+    return name
+
+
+def _stream(seed: int | None) -> list[Any]:
+    """A (torch, numpy, random) state triple as VMAS's ``seed(seed)`` leaves it; fresh entropy for ``None``."""
+    import torch
+
+    if seed is None:
+        seed = int(np.random.SeedSequence().generate_state(1)[0])
+    gen = torch.Generator()
+    gen.manual_seed(seed)
+    return [gen.get_state(), np.random.RandomState(seed).get_state(), random.Random(seed).getstate()]
+
+
+def _check_seed(seed: Any, num_envs: int) -> None:
+    if seed is None:
+        return
+    seeds = list(seed) if isinstance(seed, (list, tuple, np.ndarray)) else [seed]
+    if isinstance(seed, (list, tuple, np.ndarray)) and len(seeds) != num_envs:
+        raise ValueError(f"seed: a sequence needs one seed per world ({num_envs}), got {len(seeds)}")
+    for s in seeds:
+        if isinstance(s, (bool, np.bool_)) or not isinstance(s, numbers.Integral) or s < 0:
+            raise ValueError(f"seed must be a non-negative integer or a sequence of them, got {seed!r}")
+
+
+class VmasVecEnv:
+    """``num_envs`` worlds of one VMAS scenario, as a batched team env (see the module docstring).
+
+    :param scenario: a VMAS scenario name (``"navigation"``, ``"balance"``, ...) or a
+        ``vmas.simulator.scenario.BaseScenario`` instance
+    :param num_envs: B, the worlds stepped together
+    :param n_agents: the scenario's ``n_agents`` (left to the scenario's default when ``None``); a
+        scenario with a fixed team (``give_way``: 2) refuses another number
+    :param seed: the seed of the batch's stream (fresh entropy when ``None``)
+    :param device: where VMAS simulates (``"cpu"``, ``"cuda"``, ``"cuda:1"``)
+    :param max_steps: steps after which an episode is truncated (``max_cycles`` is the same, under
+        the particle worlds' name); ``None``: only the scenario's ``done()`` ends an episode
+    :param render_mode: ``None`` or ``"rgb_array"`` (:meth:`render`, through VMAS's own renderer)
+    :param auto_reset: start finished worlds anew within the step (the team's protocol)
+    :param scenario_kwargs: the scenario's own settings (e.g. ``package_mass`` of ``balance``);
+        one the scenario does not use is a ``ValueError``
+    """
+
+    accepts_world_seeds = False  # later episodes of a world draw from the batch's stream
+
+    def __init__(
+        self,
+        scenario: Any = "navigation",
+        num_envs: int = 32,
+        *,
+        n_agents: int | None = None,
+        seed: int | None = None,
+        device: str = "cpu",
+        max_steps: int | None = DEFAULT_MAX_STEPS,
+        max_cycles: int | None = None,
+        render_mode: str | None = None,
+        auto_reset: bool = True,
+        **scenario_kwargs: Any,
+    ) -> None:
+        vmas = import_vmas()
+        import torch
+
+        if isinstance(num_envs, (bool, np.bool_)) or not isinstance(num_envs, numbers.Integral) or num_envs < 1:
+            raise ValueError(f"n_envs (num_envs) must be a positive integer, got {num_envs!r}")
+        discrete = [k for k in ("continuous_actions", "multidiscrete_actions") if k in scenario_kwargs]
+        if scenario_kwargs.get("continuous_actions", True) is not True or scenario_kwargs.get("multidiscrete_actions"):
+            raise ValueError(
+                "VMAS worlds run with continuous actions here (continuous_actions=True): sb3-br's learners act "
+                f"in Box spaces; got {', '.join(f'{k}={scenario_kwargs[k]!r}' for k in discrete)}"
+            )
+        reserved = [k for k in _RESERVED if k in scenario_kwargs and k not in ("continuous_actions",)]
+        if reserved:
+            raise ValueError(f"{reserved} are set by the adapter (envs.vmas_env), not by its caller")
+        scenario_kwargs.pop("continuous_actions", None)
+        if max_cycles is not None:
+            if max_steps not in (None, DEFAULT_MAX_STEPS) and max_steps != max_cycles:
+                raise ValueError(f"max_steps ({max_steps}) and max_cycles ({max_cycles}) name the same limit; give one")
+            max_steps = max_cycles
+        if max_steps is not None and (
+            isinstance(max_steps, (bool, np.bool_)) or not isinstance(max_steps, numbers.Integral) or max_steps < 1
+        ):
+            raise ValueError(f"max_steps must be a positive integer or None, got {max_steps!r}")
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"render_mode must be None or 'rgb_array' (VMAS's renderer), got {render_mode!r}")
+        _check_seed(seed, num_envs)
+        if isinstance(scenario, str):
+            self.scenario_name = _check_scenario(scenario)
+        else:
+            self.scenario_name = type(scenario).__module__.rsplit(".", 1)[-1]
+        if n_agents is not None:
+            if isinstance(n_agents, (bool, np.bool_)) or not isinstance(n_agents, numbers.Integral) or n_agents < 1:
+                raise ValueError(f"n_agents must be a positive integer, got {n_agents!r}")
+            scenario_kwargs["n_agents"] = int(n_agents)
+
+        self.device = torch.device(device)
+        self.num_envs = int(num_envs)
+        self.max_steps = None if max_steps is None else int(max_steps)
+        self.render_mode = render_mode
+        self.auto_reset = bool(auto_reset)
+        self._shared = getattr(vmas.simulator.environment.Environment, "vmas_random_state", None)
+        self._rng = _stream(seed)  # the first reset, in make_env, draws from it
+        if seed is not None:
+            self._seed_cuda(int(seed))
+        with self._own_stream(), warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            self._env = vmas.make_env(
+                scenario, num_envs=self.num_envs, device=self.device, continuous_actions=True, max_steps=self.max_steps,
+                seed=None, dict_spaces=False, terminated_truncated=True, clamp_actions=True, **scenario_kwargs,
+            )  # fmt: skip
+        unused = [str(w.message) for w in caught if "passed but not used" in str(w.message)]
+        if unused:
+            raise ValueError(f"VMAS scenario {self.scenario_name!r}: {unused[0].split(' This will')[0]}")
+        for w in caught:  # anything else VMAS warns about stays visible
+            if "passed but not used" not in str(w.message):
+                warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+
+        agents = self._env.agents
+        self.possible_agents: list[str] = [a.name for a in agents]
+        if len(set(self.possible_agents)) != len(self.possible_agents):
+            raise ValueError(f"VMAS scenario {self.scenario_name!r} has agents with the same name: {self.possible_agents}")
+        if n_agents is not None and len(agents) != n_agents:
+            raise ValueError(
+                f"VMAS scenario {self.scenario_name!r} has {len(agents)} agents, not n_agents={n_agents}"
+            )
+        self.agents = self.possible_agents[:]
+        obs = self._call(self._env.get_from_scenario, True, False, False, False)[0]
+        self._action_spaces: dict[str, spaces.Box] = {}
+        self._observation_spaces: dict[str, spaces.Box] = {}
+        for agent, o in zip(agents, obs):
+            if not isinstance(o, torch.Tensor) or o.dim() != 2:
+                raise ValueError(
+                    f"VMAS scenario {self.scenario_name!r}: agent {agent.name!r} observes a {type(o).__name__}; "
+                    "only flat tensor observations (num_envs, obs_dim) are supported"
+                )
+            self._observation_spaces[agent.name] = spaces.Box(-np.inf, np.inf, shape=(o.shape[1],), dtype=np.float32)
+            box = self._env.get_agent_action_space(agent)
+            self._action_spaces[agent.name] = spaces.Box(
+                np.asarray(box.low, dtype=np.float32), np.asarray(box.high, dtype=np.float32), dtype=np.float32
+            )
+        self._dims = [int(self._action_spaces[a].shape[0]) for a in self.possible_agents]
+        self._success = SUCCESS.get(self.scenario_name)
+        world = self._env.world
+        self.metadata: dict[str, Any] = {
+            "name": f"vmas_{self.scenario_name}",
+            "render_modes": ["rgb_array"],
+            "is_parallelizable": True,
+            "render_fps": max(round(1.0 / float(world.dt)), 1) if getattr(world, "dt", None) else 10,
+        }
+        self._started = False
+
+    # ------------------------------------------------------------------ random streams
+    @contextlib.contextmanager
+    def _own_stream(self) -> Iterator[None]:
+        """Run VMAS with this env's (torch, numpy, random) states; keep what it drew for next time."""
+        shared = self._shared
+        if shared is None:  # a VMAS without its own state: it draws from the global streams
+            yield
+            return
+        outside = list(shared)
+        shared[:] = self._rng
+        try:
+            yield
+        finally:
+            self._rng = list(shared)
+            shared[:] = outside
+
+    def _call(self, fn: Callable[..., Any], *args: Any, **kwargs: Any) -> Any:
+        with self._own_stream():
+            return fn(*args, **kwargs)
+
+    def _seed_cuda(self, seed: int) -> None:
+        if self.device.type == "cuda":
+            import torch
+
+            with torch.cuda.device(self.device):
+                torch.cuda.manual_seed(seed)
+
+    # ------------------------------------------------------------------ spaces
+    def observation_space(self, agent: str) -> spaces.Box:
+        """Box(-inf, inf, (obs_dim,), float32) of ``agent``; the same object on every call."""
+        return self._observation_spaces[self._check_agent(agent)]
+
+    def action_space(self, agent: str) -> spaces.Box:
+        """VMAS's bounds of ``agent``: ``[-u_range, u_range]`` per force dimension, [0, 1] for communication."""
+        return self._action_spaces[self._check_agent(agent)]
+
+    def _check_agent(self, agent: str) -> str:
+        if agent not in self._action_spaces:
+            raise ValueError(f"unknown agent {agent!r}; expected one of {self.possible_agents}")
+        return agent
+
+    @property
+    def max_cycles(self) -> int | None:
+        """``max_steps`` under the particle worlds' name (``enjoy`` reads it)."""
+        return self.max_steps
+
+    @property
+    def scenario(self) -> Any:
+        """The VMAS scenario object (its ``world``, agents and state)."""
+        return self._env.scenario
+
+    @property
+    def vmas_env(self) -> Any:
+        """The underlying ``vmas`` Environment."""
+        return self._env
+
+    # ------------------------------------------------------------------ reset and step
+    def reset(
+        self, seed: int | Sequence[int] | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[dict[str, np.ndarray], dict[str, dict[str, np.ndarray]]]:
+        """Start a new episode in every world (see the module docstring for ``seed``); ``options`` is ignored."""
+        _check_seed(seed, self.num_envs)
+        if isinstance(seed, (list, tuple, np.ndarray)):
+            seeds = [int(s) for s in seed]
+            for b, s in enumerate(seeds):  # world b from its own seed alone
+                self._rng = _stream(s)
+                self._call(self._env.reset_at, b, return_observations=False)
+            self._rng = _stream(int(np.random.SeedSequence(seeds).generate_state(1)[0]))
+            self._seed_cuda(seeds[0])
+        else:
+            if seed is not None:
+                self._rng = _stream(int(seed))
+                self._seed_cuda(int(seed))
+            self._call(self._env.reset, return_observations=False)
+        self._started = True
+        obs = self._observations()
+        b = self.num_envs
+        infos = {a: {"success": np.zeros(b, dtype=bool)} if self._success else {} for a in self.possible_agents}
+        return obs, infos
+
+    def _observations(self) -> dict[str, np.ndarray]:
+        obs = self._call(self._env.get_from_scenario, True, False, False, False)[0]
+        return self._to_numpy_rows(obs)
+
+    def _to_numpy_rows(self, tensors: Sequence[Any]) -> dict[str, np.ndarray]:
+        """Per-agent (B, d) tensors to fresh float32 arrays, in one device-to-host copy."""
+        import torch
+
+        joined = torch.cat([t.reshape(self.num_envs, -1).float() for t in tensors], dim=1).detach().cpu().numpy()
+        out, start = {}, 0
+        for agent, t in zip(self.possible_agents, tensors):
+            width = t.reshape(self.num_envs, -1).shape[1]
+            out[agent] = np.array(joined[:, start : start + width], dtype=np.float32)
+            start += width
+        return out
+
+    def _check_actions(self, actions: Mapping[str, Any]) -> np.ndarray:
+        """The joint action (B, sum of d_i), float32, clipped to the bounds within the tolerance; else ``ValueError``."""
+        if not isinstance(actions, Mapping):
+            raise ValueError(f"actions must be a dict agent -> (n_envs, action_dim) array, got {type(actions).__name__}")
+        unknown = [k for k in actions if k not in self._action_spaces]
+        missing = [a for a in self.possible_agents if a not in actions]
+        if unknown or missing:
+            raise ValueError(f"actions must have exactly the keys {self.possible_agents}; unknown {unknown}, missing {missing}")
+        parts = []
+        for agent, dim in zip(self.possible_agents, self._dims):
+            arr = np.asarray(actions[agent])
+            if arr.dtype.kind not in "iuf":
+                raise ValueError(f"action of {agent} must hold ints or floats, got dtype {arr.dtype}")
+            if arr.shape != (self.num_envs, dim):
+                raise ValueError(f"action of {agent} must have shape {(self.num_envs, dim)}, got {arr.shape}")
+            arr = arr.astype(np.float32)
+            if not np.isfinite(arr).all():
+                raise ValueError(f"action of {agent} contains NaN or inf")
+            box = self._action_spaces[agent]
+            slack = ACTION_TOLERANCE * (box.high - box.low)
+            if (arr < box.low - slack).any() or (arr > box.high + slack).any():
+                raise ValueError(
+                    f"action of {agent} is outside its bounds [{box.low.tolist()}, {box.high.tolist()}]: "
+                    f"min {arr.min():.6g}, max {arr.max():.6g}"
+                )
+            parts.append(np.clip(arr, box.low, box.high))
+        return np.concatenate(parts, axis=1)
+
+    def step(self, actions: dict[str, Any]) -> tuple[
+        dict[str, np.ndarray], dict[str, np.ndarray], dict[str, np.ndarray], dict[str, np.ndarray],
+        dict[str, dict[str, np.ndarray]],
+    ]:  # fmt: skip
+        """One step of every world, then automatic resets of the finished ones (see the module docstring)."""
+        import torch
+
+        if not self._started:
+            raise RuntimeError("step() called before reset(); call reset() first")
+        joint = torch.from_numpy(self._check_actions(actions)).to(self.device)
+        per_agent = list(torch.split(joint, self._dims, dim=1))
+        with self._own_stream():
+            obs_t, rew_t, term_t, trunc_t, info_t = self._env.step(per_agent)
+            success_t = None if self._success is None else self._success(self._env.scenario)
+        flags = [term_t.reshape(-1).bool(), trunc_t.reshape(-1).bool()]
+        if success_t is not None:
+            flags.append(torch.as_tensor(success_t, device=self.device).reshape(-1).bool())
+        host = torch.stack(flags).cpu().numpy()
+        terminated = host[0]
+        truncated = host[1] & ~terminated
+        rewards = torch.stack([r.reshape(-1).float() for r in rew_t]).detach().cpu().numpy()  # (N, B)
+        terminal = self._to_numpy_rows(obs_t)
+        done = terminated | truncated
+        obs = {a: o.copy() for a, o in terminal.items()}
+        if self.auto_reset and done.any():
+            idx = np.flatnonzero(done)
+            with self._own_stream():
+                if idx.size == self.num_envs:  # every world at once (a common time limit): one batched reset
+                    self._env.reset(return_observations=False)
+                else:
+                    for b in idx.tolist():
+                        self._env.reset_at(b, return_observations=False)
+            fresh = self._observations()
+            for a in self.possible_agents:
+                obs[a][idx] = fresh[a][idx]
+        infos: dict[str, dict[str, np.ndarray]] = {}
+        for i, agent in enumerate(self.possible_agents):
+            info = {k: _to_numpy(v) for k, v in info_t[i].items()}
+            info["terminal_observation"] = terminal[agent]
+            if success_t is not None:
+                info["success"] = host[2].copy()
+            infos[agent] = info
+        return (
+            obs,
+            {a: rewards[i].copy() for i, a in enumerate(self.possible_agents)},
+            {a: terminated.copy() for a in self.possible_agents},
+            {a: truncated.copy() for a in self.possible_agents},
+            infos,
+        )
+
+    # ------------------------------------------------------------------ rendering
+    def render(self, index: int = 0) -> np.ndarray:
+        """The current frame of world ``index`` (H, W, 3) uint8, drawn by VMAS's own renderer (pyglet,
+        headless through EGL where it can; otherwise it needs a display, e.g. Xvfb)."""
+        ok = isinstance(index, numbers.Integral) and not isinstance(index, (bool, np.bool_))
+        if not ok or not 0 <= index < self.num_envs:
+            raise ValueError(f"index must be an integer in [0, {self.num_envs}), got {index!r}")
+        frame = self._call(self._env.render, mode="rgb_array", env_index=int(index))
+        return np.ascontiguousarray(frame, dtype=np.uint8)
+
+    def close(self) -> None:
+        """Close VMAS's viewer, if it opened one."""
+        viewer = getattr(self._env, "viewer", None)
+        if viewer is not None:
+            viewer.close()
+            self._env.viewer = None
+
+
+def _to_numpy(value: Any) -> Any:
+    """A tensor (or a nest of them) as numpy arrays; anything else as it is."""
+    if hasattr(value, "detach"):
+        return value.detach().cpu().numpy()
+    if isinstance(value, dict):
+        return {k: _to_numpy(v) for k, v in value.items()}
+    return value
+
+
+class VmasParallelEnv(ParallelEnv):
+    """One VMAS world as a PettingZoo ``ParallelEnv``: what ``sb3-br enjoy`` plays and renders.
+
+    A :class:`VmasVecEnv` of one world without automatic resets: once the episode ends
+    ``agents`` is ``[]`` and the world stays as it ended (the last frame shows it) until
+    :meth:`reset`. Observations (obs_dim,) float32, rewards floats, flags bools, infos per agent
+    as the batched env's, one world's row. Keyword arguments as :class:`VmasVecEnv`'s.
+    """
+
+    def __init__(self, scenario: Any = "navigation", render_mode: str | None = None, **kwargs: Any) -> None:
+        self._vec = VmasVecEnv(scenario, 1, render_mode=render_mode, auto_reset=False, **kwargs)
+        self.possible_agents = list(self._vec.possible_agents)
+        self.agents: list[str] = []
+        self.metadata = dict(self._vec.metadata)
+        self.render_mode = render_mode
+
+    @property
+    def max_cycles(self) -> int | None:
+        """Steps after which an episode is truncated (``max_steps``)."""
+        return self._vec.max_steps
+
+    @property
+    def vec(self) -> VmasVecEnv:
+        """The batch of one world underneath."""
+        return self._vec
+
+    def observation_space(self, agent: str) -> spaces.Box:
+        """As :meth:`VmasVecEnv.observation_space`."""
+        return self._vec.observation_space(agent)
+
+    def action_space(self, agent: str) -> spaces.Box:
+        """As :meth:`VmasVecEnv.action_space`: VMAS's own bounds."""
+        return self._vec.action_space(agent)
+
+    def reset(
+        self, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[dict[str, np.ndarray], dict[str, dict[str, Any]]]:
+        """Start an episode; returns ``(observations, infos)``."""
+        obs, infos = self._vec.reset(seed=seed)
+        self.agents = self.possible_agents[:]
+        return {a: o[0] for a, o in obs.items()}, {a: _row(info) for a, info in infos.items()}
+
+    def step(self, actions: dict[str, Any]) -> tuple[dict, dict, dict, dict, dict]:
+        """One step with one action (action_dim,) per agent; returns obs, rewards, terminations, truncations, infos."""
+        if not self.agents:
+            raise RuntimeError("step() called but the episode is over or the env was not reset; call reset() first")
+        obs, rewards, terms, truncs, infos = self._vec.step({a: np.asarray(actions[a])[None] for a in self.possible_agents})
+        term = {a: bool(t[0]) for a, t in terms.items()}
+        trunc = {a: bool(t[0]) for a, t in truncs.items()}
+        if any(term.values()) or any(trunc.values()):
+            self.agents = []
+        infos = {a: {k: v for k, v in _row(info).items() if k != "terminal_observation"} for a, info in infos.items()}
+        return {a: o[0] for a, o in obs.items()}, {a: float(r[0]) for a, r in rewards.items()}, term, trunc, infos
+
+    def render(self) -> np.ndarray | None:
+        """The frame of the world (VMAS's renderer) with ``render_mode="rgb_array"``, else a warning and ``None``."""
+        if self.render_mode is None:
+            warnings.warn("You are calling render method without specifying any render mode.", stacklevel=2)
+            return None
+        return self._vec.render(0)
+
+    def close(self) -> None:
+        """Close VMAS's viewer, if it opened one."""
+        self._vec.close()
+
+
+def _row(info: dict[str, Any]) -> dict[str, Any]:
+    """World 0's entry of every array of a batched info (a Python scalar where it is one number)."""
+    out = {}
+    for k, v in info.items():
+        if isinstance(v, np.ndarray) and v.ndim >= 1:
+            row = v[0]
+            out[k] = row.item() if isinstance(row, np.ndarray) and row.size == 1 else row
+            if isinstance(out[k], np.generic):
+                out[k] = out[k].item()
+        else:
+            out[k] = v
+    return out
