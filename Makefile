@@ -5,7 +5,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test lint bench clean
+.PHONY: demo test docs lint bench clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -13,7 +13,7 @@ $(STAMP): pyproject.toml
 	# torch first, pinned: this machine holds the 2.13.0 CPU build; an open-ended torch pulls CUDA
 	# (and vmas, which asks for any torch, then keeps this one).
 	$(BIN)/python -m pip install -q torch==2.13.0
-	$(BIN)/python -m pip install -q -e ".[tests,tune,mpe,export,benchmark,ray,postgres,render,vmas]"
+	$(BIN)/python -m pip install -q -e ".[tests,tune,mpe,export,benchmark,ray,postgres,render,vmas,docs]"
 	touch $(STAMP)
 
 demo: $(STAMP)
@@ -21,10 +21,16 @@ demo: $(STAMP)
 
 test: $(STAMP)
 	$(BIN)/ruff check .
+	# The documentation site, warnings as errors: a broken link or reference fails the tests.
+	$(MAKE) docs
 	# A PostgreSQL server for tests/test_postgres.py (apt, once); outside CI a failed install only skips that test.
 	bash tests/scripts/ensure_postgres.sh
 	# Two workers for two cores, one torch thread each: small networks run faster single-threaded.
 	OMP_NUM_THREADS=1 $(BIN)/python -m pytest -q -n 2
+
+# The Sphinx site (docs/: Markdown pages through myst, the API from the docstrings) into docs/_build/html.
+docs: $(STAMP)
+	OMP_NUM_THREADS=1 $(BIN)/python -m sphinx -W --keep-going -q -b html docs docs/_build/html
 
 lint: $(STAMP)
 	$(BIN)/ruff check .
@@ -34,4 +40,4 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/train_throughput.py
 
 clean:
-	rm -rf $(VENV) .pytest_cache
+	rm -rf $(VENV) .pytest_cache docs/_build

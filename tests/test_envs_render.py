@@ -7,6 +7,7 @@ from pathlib import Path
 import imageio.v2 as imageio
 import numpy as np
 import pytest
+from extras import need
 
 import envs
 from envs import cooperative_collection_v0, cooperative_navigation_v0, render
@@ -140,7 +141,7 @@ def test_render_without_mode_warns_and_returns_none() -> None:
 
 @pytest.mark.parametrize("module", [cooperative_collection_v0, cooperative_navigation_v0], ids=lambda m: m.NAME)
 def test_pettingzoo_render_test_headless(module, monkeypatch: pytest.MonkeyPatch) -> None:
-    pytest.importorskip("pygame")
+    need("pygame", "render")
     from pettingzoo.test import render_test
 
     monkeypatch.setenv("SDL_VIDEODRIVER", "dummy")  # a window nobody sees
@@ -148,7 +149,7 @@ def test_pettingzoo_render_test_headless(module, monkeypatch: pytest.MonkeyPatch
 
 
 def test_human_window_shows_the_frame(monkeypatch: pytest.MonkeyPatch) -> None:
-    pytest.importorskip("pygame")
+    need("pygame", "render")
     monkeypatch.setenv("SDL_VIDEODRIVER", "dummy")
     human, picture = _env(render_mode="human", max_cycles=5), _env(max_cycles=5)
     human.reset(seed=3)

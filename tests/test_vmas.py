@@ -10,7 +10,7 @@ import sys
 import numpy as np
 import pytest
 
-pytest.importorskip("vmas")
+pytest.importorskip("vmas", reason="needs the 'vmas' extra: pip install 'sb3-br[vmas]'")
 
 import torch
 from vmas_scenarios import TwoPushers

@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-pytest.importorskip("vmas")
+pytest.importorskip("vmas", reason="needs the 'vmas' extra: pip install 'sb3-br[vmas]'")
 
 from team_helpers import assert_same_parameters, parameters_of
 
