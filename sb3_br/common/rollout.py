@@ -30,6 +30,7 @@ from sb3_br.common.agent_view import PendingRows, check_agents_may_leave, sample
 from sb3_br.common.episodes import RunningEpisodes, record_rollout
 from sb3_br.common.layout import AgentLayout
 from sb3_br.common.noise import noise_per_world, reset_finished
+from sb3_br.common.sb3_callbacks import check_callbacks
 from sb3_br.common.schedule import TrainSchedule
 from sb3_br.common.vec_env import MultiAgentVecEnv, TeamStep
 
@@ -124,6 +125,7 @@ class TeamRollout:
             callback = ConvertCallback(callback)
         if progress_bar:
             callback = CallbackList([callback, ProgressBarCallback()])
+        check_callbacks(callback, type(self).__name__)  # SB3's EvalCallback: one line naming TeamEvalCallback
         callback.init_callback(self)  # type: ignore[arg-type]
         return callback
 
