@@ -1,4 +1,4 @@
-"""The README's measured numbers are copies of committed records (tools/readme_records.py)."""
+"""The measured numbers of the README and the site's pages are copies of committed records (tools/readme_records.py)."""
 
 from __future__ import annotations
 
@@ -52,12 +52,45 @@ def test_unrecorded_finds_tables_and_outputs_outside_blocks():
     assert records.unrecorded(readme) == ["| typed by hand |", "```text"]
 
 
-def test_readme_record_blocks_are_in_step_with_the_committed_records():
-    """Whoever commits a new record or report runs `tools/readme_records.py` and commits the README."""
-    readme = (ROOT / "README.md").read_text()
-    assert records.BLOCK.search(readme), "the README has no record block"
-    assert records.stale(readme) == [], "stale: run .venv/bin/python tools/readme_records.py"
+def test_unrecorded_reads_a_whole_page_without_a_section():
+    page = "# Results\n| typed |\n<!-- record: x.md table 1 -->\n| ok |\n<!-- /record -->\n## More\n```text\nout\n```\n"
+    assert records.unrecorded(page, None) == ["| typed |", "```text"]
 
 
-def test_every_result_table_and_output_in_the_readme_is_a_record_block():
+def test_pages_are_the_readme_and_the_site_without_build_output_or_records(tmp_path):
+    for name in ("docs/index.md", "docs/guides/team.md", "docs/results.md", "docs/_build/x.md", "docs/results/r.md"):
+        (tmp_path / name).parent.mkdir(parents=True, exist_ok=True)
+        (tmp_path / name).write_text("")
+    (tmp_path / "README.md").write_text("")
+    found = [p.relative_to(tmp_path).as_posix() for p in records.pages(tmp_path)]
+    assert found == ["README.md", "docs/guides/team.md", "docs/index.md", "docs/results.md"]
+    assert [p.name for p in records.results_pages(tmp_path)] == ["results.md"]
+
+
+def test_main_check_names_the_page_of_a_stale_block(tmp_path, capsys):
+    root = _root(tmp_path)
+    page = root / "page.md"
+    page.write_text("<!-- record: docs/out.txt -->\nold\n<!-- /record -->\n")
+    assert records.main(["--check", str(page)], root) == 1
+    assert "stale record block in page.md: docs/out.txt" in capsys.readouterr().err
+    assert records.stale(page.read_text(), root) == ["docs/out.txt"]  # --check changed nothing
+    assert records.main([str(page)], root) == 0 and records.stale(page.read_text(), root) == []
+
+
+def test_record_blocks_are_in_step_with_the_committed_records():
+    """Whoever commits a new record or report runs `tools/readme_records.py` and commits the README and the pages."""
+    texts = {path.relative_to(ROOT).as_posix(): path.read_text() for path in records.pages()}
+    assert records.BLOCK.search(texts["README.md"]), "the README has no record block"
+    assert any(records.BLOCK.search(text) for name, text in texts.items() if name.startswith("docs/")), \
+        "no page of the site has a record block"
+    stale = {name: records.stale(text) for name, text in texts.items()}
+    assert not any(stale.values()), f"stale: run .venv/bin/python tools/readme_records.py ({stale})"
+
+
+def test_every_result_table_and_output_is_a_record_block():
+    """The README's Results section and every results page of the site: nothing typed by hand."""
     assert records.unrecorded((ROOT / "README.md").read_text()) == []
+    pages = records.results_pages()
+    assert len(pages) >= 4, [p.name for p in pages]
+    for path in pages:
+        assert records.unrecorded(path.read_text(), None) == [], path.name

@@ -1,9 +1,10 @@
-"""Copy the committed records into the README, or check that the README holds what they say.
+"""Copy the committed records into the README and the site's pages, or check that they hold what they say.
 
-    .venv/bin/python tools/readme_records.py          # rewrite every record block of README.md
+    .venv/bin/python tools/readme_records.py          # rewrite every record block of README.md and docs/
     .venv/bin/python tools/readme_records.py --check  # exit 1 and name the stale blocks
 
-A record block in the README is the text between two markers::
+A record block, in the README or a Markdown page of the site (``docs/**/*.md``), is the text
+between two markers::
 
     <!-- record: docs/ablation/ablation.md table 1 -->
     ...the first Markdown table of that report, verbatim...
@@ -16,8 +17,9 @@ A record block in the README is the text between two markers::
 The reports under ``docs/`` are rebuilt from the committed run records by ``--report-only``
 commands, and the ``.txt`` records are written by the benchmarks' and the demo's ``--record``
 option, so a number in a record block comes from a committed file made by a committed command.
-``tests/test_readme_records.py`` checks that every block is in step with its file and that the
-README's Results section has no table or output block outside one.
+``tests/test_readme_records.py`` checks that every block is in step with its file, and that the
+README's Results section and the site's results pages (``docs/results*.md``) have no table or
+output block outside one.
 """
 
 from __future__ import annotations
@@ -29,6 +31,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 README = ROOT / "README.md"
+DOCS = ROOT / "docs"
 BLOCK = re.compile(r"(<!-- record: (?P<spec>[^>]*?) -->\n)(?P<body>.*?)(<!-- /record -->)", re.S)
 SPEC = re.compile(r"(?P<path>\S+)(?: table (?P<table>\d+))?$")
 
@@ -74,34 +77,55 @@ def stale(readme: str, root: Path = ROOT) -> list[str]:
     return [m["spec"] for m in BLOCK.finditer(readme) if m["body"] != render(m["spec"], root)]
 
 
-def unrecorded(readme: str, section: str = "## Results") -> list[str]:
-    """Table rows and text fences of ``section`` that lie outside every record block.
+def unrecorded(readme: str, section: str | None = "## Results") -> list[str]:
+    """Table rows and text fences of ``section`` (``None``: the whole document) that lie outside every
+    record block.
 
     Command lines (```bash fences) are not results and may stand anywhere.
     """
-    start = readme.index(section)
-    end = readme.find("\n## ", start + len(section))
+    start = 0 if section is None else readme.index(section)
+    end = -1 if section is None else readme.find("\n## ", start + len(section))
     body = BLOCK.sub("", readme[start:end if end != -1 else len(readme)])
     return [line for line in body.splitlines() if line.startswith("|") or line.startswith("```text")]
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Rewrite the README's record blocks, or with ``--check`` report the stale ones."""
+def pages(root: Path = ROOT) -> list[Path]:
+    """The documents that may hold record blocks: the README and every Markdown page of the site
+    (not the build output, not the records under ``docs/results/``)."""
+    docs = root / "docs"
+    skipped = (docs / "_build", docs / "results")
+    found = [p for p in sorted(docs.rglob("*.md")) if not any(p.is_relative_to(s) for s in skipped)]
+    return [root / "README.md", *found]
+
+
+def results_pages(root: Path = ROOT) -> list[Path]:
+    """The site's results pages (``docs/results*.md``): every table and output on them is a record block."""
+    return sorted((root / "docs").glob("results*.md"))
+
+
+def main(argv: list[str] | None = None, root: Path = ROOT) -> int:
+    """Rewrite the record blocks of the README and the site's pages, or with ``--check`` report the stale ones.
+
+    :param root: the checkout the record paths are relative to
+    """
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--check", action="store_true", help="change nothing; exit 1 if a block is stale")
-    parser.add_argument("--readme", type=Path, default=README)
+    parser.add_argument("files", nargs="*", type=Path, help="the documents (default: README.md and docs/**/*.md)")
     args = parser.parse_args(argv)
-    text = args.readme.read_text()
-    if args.check:
-        bad = stale(text)
-        for spec in bad:
-            print(f"stale record block in {args.readme.name}: {spec}", file=sys.stderr)
-        return 1 if bad else 0
-    new = sync(text)
-    if new != text:
-        args.readme.write_text(new)
-        print(f"{args.readme.name}: record blocks updated")
-    return 0
+    bad = 0
+    for path in args.files or pages(root):
+        text = path.read_text()
+        name = path.resolve().relative_to(root) if path.resolve().is_relative_to(root) else path
+        if args.check:
+            for spec in stale(text, root):
+                print(f"stale record block in {name}: {spec}", file=sys.stderr)
+                bad += 1
+            continue
+        new = sync(text, root)
+        if new != text:
+            path.write_text(new)
+            print(f"{name}: record blocks updated")
+    return 1 if bad else 0
 
 
 if __name__ == "__main__":

@@ -1,11 +1,12 @@
 """Measured output as a committed record: what a benchmark or the demo printed, kept in a file.
 
-The README quotes command output (throughput tables, the demo's summary, the learning runs). So
-that every such number comes from a committed file made by a committed command, those commands
-take ``--record PATH``: they print as usual and also write what they printed to ``PATH``, headed
-by the command line and the state of the machine (torch, CPUs, the load average when the command
-started: timings on a loaded machine say so). ``tools/readme_records.py`` copies the records into
-the README and ``tests/test_readme_records.py`` checks that the README holds what they say.
+The README and the site's results pages quote command output (throughput tables, the demo's
+summary, the learning runs). So that every such number comes from a committed file made by a
+committed command, those commands take ``--record PATH``: they print as usual and also write
+what they printed to ``PATH``, headed by the command line and the state of the machine (torch,
+CPUs, the load average when the command started: timings on a loaded machine say so).
+``tools/readme_records.py`` copies the records into the README and the pages, and
+``tests/test_readme_records.py`` checks that they hold what they say.
 """
 
 from __future__ import annotations
