@@ -50,6 +50,8 @@ def feed(learner: Any, batches: list[ReplayBufferSamples]) -> None:
     """The learner's buffer hands out ``batches`` in turn instead of sampling."""
     queue = list(batches)
     learner.replay_buffer.sample = lambda batch_size, env=None: queue.pop(0)
+    # Without their rows (None), stored next actions are unknown: the targets fall back (next_others).
+    learner.replay_buffer.sample_indexed = lambda batch_size, env=None: (queue.pop(0), None)
 
 
 def train_on(learner: Any, batches: list[ReplayBufferSamples], seed: int = 7) -> dict[str, float]:

@@ -11,7 +11,7 @@ from stable_baselines3.common.type_aliases import ReplayBufferSamples
 from torch.nn import functional as F
 
 from sb3_br.br_sac.policies import BRSACPolicy
-from sb3_br.common.br.learner import BRLearnerMixin, BRTargets, BRTeam
+from sb3_br.common.br.learner import BRLearnerMixin, BRTargets, BRTeam, Rows
 from sb3_br.common.updates import LossLog, parameters, polyak_update_all, target_pairs
 
 
@@ -22,7 +22,8 @@ class BRSACLearner(BRLearnerMixin, SAC):
     The entropy coefficient is learned from α0 = 0.2 (``ent_coef="auto_0.2"``, step 7 in ``docs/algorithms.md``)
     with target entropy ``-d``. Extra parameters (``layout``, ``br_mode``, ``cost_estimate``,
     the ablation switches ``use_native_critic`` and ``use_best_response``, the teams'
-    ``agent_teams`` and ``opponents``, ``br_consensus``): see
+    ``agent_teams`` and ``opponents``, ``br_consensus``, and the deviations ``br_anchor``,
+    ``br_leader_gradient``, ``br_target``): see
     :class:`~sb3_br.common.br.learner.BRLearnerMixin`; the others are SAC's.
     """
 
@@ -43,16 +44,21 @@ class BRSACLearner(BRLearnerMixin, SAC):
         return ent_coef
 
     def compute_targets(
-        self, data: ReplayBufferSamples, ent_coef: th.Tensor
+        self, data: ReplayBufferSamples, ent_coef: th.Tensor, *, rows: Rows | None = None
     ) -> tuple[th.Tensor, th.Tensor | None, th.Tensor]:
         """Steps 2-5 of the br-AC update (``docs/algorithms.md``): targets ``(y_int, y_nat)`` of the
         task and native critics and the cost ``ĉ_i``, (batch, 1) each; ``y_nat`` is ``None``
-        without a native critic. With general-sum opponents see :meth:`compute_all_targets`."""
-        targets = self.compute_all_targets(data, ent_coef)
+        without a native critic. With general-sum opponents see :meth:`compute_all_targets`.
+
+        :param rows: the batch's buffer rows, where the others' stored next actions are read
+            (``br_target="stored"``, no best response; :meth:`next_others`)
+        """
+        targets = self.compute_all_targets(data, ent_coef, rows=rows)
         return targets.y_int, targets.y_nat, targets.cost
 
     @th.no_grad()
-    def compute_all_targets(self, data: ReplayBufferSamples, ent_coef: th.Tensor) -> BRTargets:
+    def compute_all_targets(self, data: ReplayBufferSamples, ent_coef: th.Tensor, *, rows: Rows | None = None
+                            ) -> BRTargets:
         """:meth:`compute_targets` and the general-sum opponents' critic targets (§6.1), from the same
         next actions (one sample of ``a_i'``); the opponents' targets have no entropy term."""
         policy = self.policy
@@ -60,10 +66,10 @@ class BRSACLearner(BRLearnerMixin, SAC):
         cost = self.agent_cost(data.rewards)  # 2. Eq. 14 (GetCost), over agent i's own team
         reward = data.rewards[:, i : i + 1]
         next_obs, not_done = data.next_observations, 1 - data.dones
-        # 3. Next own action sampled from the current policy; the others' from π_br† (without a
-        # best response: the stored a_-i, docs/algorithms.md "Ablations").
+        # 3. Next own action sampled from the current policy; the others' from π_br† (br_target="stored",
+        # or without a best response: the stored next a_-i, docs/algorithms.md).
         next_own, next_log_prob = self.actor.action_log_prob(next_obs)
-        next_others = self.next_others(data, next_own)
+        next_others = self.next_others(data, next_own, rows)
         # 4. Native target, Eq. 15: max of the twins (pessimistic for a cost), no entropy term.
         y_nat = self.native_target(cost, data, next_own)
         # 5. Task target, Eq. 16, with the entropy term (br-SAC only).
@@ -101,7 +107,7 @@ class BRSACLearner(BRLearnerMixin, SAC):
             losses.add("ent_coef", ent_coef)
 
             # 2.-5. Cost estimate (Eq. 14) and the critics' targets (Eqs. 15, 16; §6.1's opponents' critics).
-            all_targets = self.compute_all_targets(data, ent_coef)
+            all_targets = self.compute_all_targets(data, ent_coef, rows=rows)
             y_int, y_nat, cost = all_targets.y_int, all_targets.y_nat, all_targets.cost
 
             # 4./5. Regress both twins of each critic (0.5 · MSE as SB3's SAC); task critic on the
@@ -128,7 +134,7 @@ class BRSACLearner(BRLearnerMixin, SAC):
 
             # 6. Leader: reparameterized ã_i, the others' anticipated response through π_br;
             # min of the task twins, max of the cost twins. Only the actor gets gradients.
-            others = self.br(obs, act_pi) if self.br is not None else policy.others_action(data.actions)
+            others = self.leader_others(obs, act_pi) if self.br is not None else policy.others_action(data.actions)
             q_int = th.cat(self.critic(obs, policy.joint_action(act_pi, others)), dim=1)
             actor_loss = ent_coef * log_prob - q_int.min(dim=1, keepdim=True)[0]
             if self.native_critic is not None:
@@ -142,7 +148,7 @@ class BRSACLearner(BRLearnerMixin, SAC):
             # minimize it or maximize their own critic (§6.1). A second pass, unlike br-TD3's one:
             # the actor loss reads min_k Q_int,k, the br loss Q_int,1, so their gradients w.r.t. π_br differ.
             if self.br is not None:
-                br_loss, br_value = self.best_response_loss(obs, act_pi.detach(), rows, losses)
+                br_loss, br_value = self.best_response_loss(obs, act_pi.detach(), rows, losses, stored=data.actions)
                 self.br.optimizer.zero_grad()
                 br_loss.backward(inputs=br_params)
                 self.br.optimizer.step()
@@ -152,7 +158,14 @@ class BRSACLearner(BRLearnerMixin, SAC):
                 polyak_update_all(sources, targets, self.tau)
 
         self._n_updates += gradient_steps
+        if gradient_steps > 0:
+            self.log_diagnostics(data, losses)
         self._record_losses(losses)
+
+
+    def greedy_action(self, obs: th.Tensor) -> th.Tensor:
+        """The actor's mean action through tanh: no sample, nothing drawn (for the diagnostics)."""
+        return self.actor(obs, deterministic=True)
 
 
 class BRSAC(BRTeam):

@@ -11,7 +11,7 @@ from stable_baselines3.common.type_aliases import ReplayBufferSamples
 from torch.nn import functional as F
 
 from sb3_br.br_td3.policies import BRTD3Policy
-from sb3_br.common.br.learner import BRLearnerMixin, BRTargets, BRTeam
+from sb3_br.common.br.learner import BRLearnerMixin, BRTargets, BRTeam, Rows
 from sb3_br.common.br.teams import scale_head_gradients
 from sb3_br.common.updates import LossLog, parameters, polyak_update_all, target_pairs
 
@@ -22,22 +22,27 @@ class BRTD3Learner(BRLearnerMixin, TD3):
 
     Extra parameters (``layout``, ``br_mode``, ``cost_estimate``, the ablation switches
     ``use_native_critic`` and ``use_best_response``, the teams' ``agent_teams`` and ``opponents``,
-    ``br_consensus``): see
+    ``br_consensus``, and the deviations ``br_anchor``, ``br_leader_gradient``, ``br_target``): see
     :class:`~sb3_br.common.br.learner.BRLearnerMixin`; the others are TD3's.
     """
 
     policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"MlpPolicy": BRTD3Policy}
     policy: BRTD3Policy
 
-    def compute_targets(self, data: ReplayBufferSamples) -> tuple[th.Tensor, th.Tensor | None, th.Tensor]:
+    def compute_targets(self, data: ReplayBufferSamples, *, rows: Rows | None = None
+                        ) -> tuple[th.Tensor, th.Tensor | None, th.Tensor]:
         """Steps 2-5 of the br-AC update (``docs/algorithms.md``): targets ``(y_int, y_nat)`` of the
         task and native critics and the cost ``ĉ_i``, (batch, 1) each; ``y_nat`` is ``None``
-        without a native critic. With general-sum opponents see :meth:`compute_all_targets`."""
-        targets = self.compute_all_targets(data)
+        without a native critic. With general-sum opponents see :meth:`compute_all_targets`.
+
+        :param rows: the batch's buffer rows, where the others' stored next actions are read
+            (``br_target="stored"``, no best response; :meth:`next_others`)
+        """
+        targets = self.compute_all_targets(data, rows=rows)
         return targets.y_int, targets.y_nat, targets.cost
 
     @th.no_grad()
-    def compute_all_targets(self, data: ReplayBufferSamples) -> BRTargets:
+    def compute_all_targets(self, data: ReplayBufferSamples, *, rows: Rows | None = None) -> BRTargets:
         """:meth:`compute_targets` and the general-sum opponents' critic targets (§6.1), from the same
         next actions (one draw of the target-policy noise)."""
         policy = self.policy
@@ -46,11 +51,11 @@ class BRTD3Learner(BRLearnerMixin, TD3):
         reward = data.rewards[:, i : i + 1]
         next_obs, not_done = data.next_observations, 1 - data.dones
         # 3. Next actions from the targets: own with clipped target-policy noise, others from π_br†
-        # (without a best response: the stored a_-i, docs/algorithms.md "Ablations").
+        # (br_target="stored", or without a best response: the stored next a_-i, docs/algorithms.md).
         noise = th.randn_like(policy.own_action(data.actions)) * self.target_policy_noise
         noise = noise.clamp(-self.target_noise_clip, self.target_noise_clip)
         next_own = (self.actor_target(next_obs) + noise).clamp(-1, 1)
-        next_others = self.next_others(data, next_own)
+        next_others = self.next_others(data, next_own, rows)
         # 4. Native target, Eq. 15: a cost is minimized, so the pessimistic twin is the max.
         y_nat = self.native_target(cost, data, next_own)
         # 5. Task target, Eq. 16: min of the twins on the anticipated joint action.
@@ -86,7 +91,7 @@ class BRTD3Learner(BRLearnerMixin, TD3):
             data, rows = self.sample_batch(batch_size)
             obs = data.observations
             # 2.-5. Cost estimate (Eq. 14) and the critics' targets (Eqs. 15, 16; §6.1's opponents' critics).
-            all_targets = self.compute_all_targets(data)
+            all_targets = self.compute_all_targets(data, rows=rows)
             y_int, y_nat, cost = all_targets.y_int, all_targets.y_nat, all_targets.cost
 
             # 4./5. Regress both twins of each critic; the task critic on the stored joint action.
@@ -118,10 +123,11 @@ class BRTD3Learner(BRLearnerMixin, TD3):
                 # Q_int,1(s_i, (ã_i, π_br(s_i, ã_i))), the very values of the br loss; the native
                 # critic does not depend on π_br and ã_i is a constant to it, so the actor loss's
                 # gradient w.r.t. π_br's parameters is the br loss's. The gradient reaches ã_i also
-                # through π_br's input (the leader anticipates the response). Only the actor and
-                # π_br get gradients (inputs=), each optimizer steps its own network.
+                # through π_br's input (the leader anticipates the response; br_leader_gradient=False
+                # detaches it). Only the actor and π_br get gradients (inputs=), each optimizer
+                # steps its own network.
                 act = self.actor(obs)
-                others = self.br(obs, act) if self.br is not None else policy.others_action(data.actions)
+                others = self.leader_others(obs, act) if self.br is not None else policy.others_action(data.actions)
                 q_int = self.critic.q1_forward(obs, policy.joint_action(act, others))
                 if self.native_critic is not None:
                     actor_loss = -(q_int - self.native_critic.q1_forward(obs, act)).mean()
@@ -144,19 +150,21 @@ class BRTD3Learner(BRLearnerMixin, TD3):
                             losses.add("br_loss", -q_int.detach().mean() * (sum(head_signs) / len(head_signs)))
                             losses.add("br_opponent_loss", q_int.detach().mean())  # zero-sum: minimize Q_int,1
                 else:
-                    # General-sum opponents (their own critics) or shared predictions: two passes.
+                    # General-sum opponents (their own critics), shared predictions or the anchor: two passes.
                     self.actor.optimizer.zero_grad()
                     actor_loss.backward(inputs=leader_params)
                     self.actor.optimizer.step()
                     losses.add("actor_loss", actor_loss)
                     act = act.detach()
-                    br_loss, br_value = self.best_response_loss(obs, act, rows, losses)
+                    br_loss, br_value = self.best_response_loss(obs, act, rows, losses, stored=data.actions)
                     self.br.optimizer.zero_grad()  # type: ignore[union-attr]
                     br_loss.backward(inputs=br_params)
                     self.br.optimizer.step()  # type: ignore[union-attr]
                     losses.add("br_loss", br_value)
                 polyak_update_all(sources, targets, self.tau)
 
+        if gradient_steps > 0:
+            self.log_diagnostics(data, losses)
         self._record_losses(losses)
 
 

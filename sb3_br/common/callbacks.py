@@ -21,6 +21,42 @@ from sb3_br.common.utils import atomic_write
 from sb3_br.common.vec_env import MultiAgentVecEnv, as_team_env
 
 
+class TrainDiagnostics(BaseCallback):
+    """Keep the diagnostics the learners log each round (``train/{agent}/{key}``, e.g. br-AC's
+    ``br_error``; :data:`sb3_br.common.br.learner.DIAGNOSTICS`) over the last ``window`` rounds, so a
+    run's record can say what its best response and native critic did at the end of training.
+
+    :param keys: the keys to keep (without the ``train/{agent}/`` prefix)
+    :param window: rounds averaged by :meth:`final`
+    """
+
+    def __init__(self, keys: tuple[str, ...], window: int = 50) -> None:
+        super().__init__(verbose=0)
+        if window < 1:
+            raise ValueError(f"window must be at least 1, got {window}.")
+        self.keys = tuple(keys)
+        self.window = int(window)
+        self._seen: dict[str, dict[str, list[float]]] = {}
+
+    def _on_step(self) -> bool:
+        return True
+
+    def _on_rollout_start(self) -> None:
+        # The team calls this right after a training round: the round's values are in the logger.
+        for name, value in self.model.logger.name_to_value.items():
+            group, _, rest = name.partition("/")
+            agent, _, key = rest.rpartition("/")
+            if group == "train" and agent and key in self.keys:
+                values = self._seen.setdefault(agent, {}).setdefault(key, [])
+                values.append(float(value))
+                del values[: -self.window]
+
+    def final(self) -> dict[str, dict[str, float]]:
+        """agent -> key -> the mean over the last ``window`` rounds that logged it."""
+        return {agent: {key: float(np.mean(v)) for key, v in sorted(keys.items())}
+                for agent, keys in sorted(self._seen.items())}
+
+
 class TeamEvalCallback(EventCallback):
     """Evaluate a team periodically on a separate env (SB3's ``EvalCallback`` for teams).
 

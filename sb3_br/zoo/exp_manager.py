@@ -28,9 +28,11 @@ from typing import Any
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback
 
-from sb3_br.common.callbacks import TeamEvalCallback
+from sb3_br.common.br.learner import DIAGNOSTICS
+from sb3_br.common.callbacks import TeamEvalCallback, TrainDiagnostics
 from sb3_br.common.team import TeamAlgorithm
 from sb3_br.zoo.config import RunConfig, make_envs, make_model
+from sb3_br.zoo.resume import buffer_beside, load_trained_agent
 from sb3_br.zoo.schema import plain
 from sb3_br.zoo.utils import create_run_folder, redact, write_text, write_yaml
 
@@ -58,6 +60,8 @@ class TrainOptions:
     :param eval_episodes: episodes per evaluation (default: the config's ``eval_episodes``, else 5)
     :param save_freq: checkpoint every this many timesteps (``<= 0``: none)
     :param save_path: fixed run folder (the reproduction grid); ``None``: ``{algo}/{env_key}_{n}``
+    :param trained_agent: a saved team's ``.zip`` to continue (``-i``, :mod:`sb3_br.zoo.resume`); ``""``: a new team
+    :param save_replay_buffer: also save every agent's replay buffers, with each checkpoint and with the final model
     """
 
     log_folder: str = "logs"
@@ -75,6 +79,8 @@ class TrainOptions:
     progress: bool = False
     log_interval: int = -1
     save_path: str | None = None
+    trained_agent: str = ""
+    save_replay_buffer: bool = False
 
     def resolved_seed(self) -> int:
         """The seed, drawn once at random when negative (rl-zoo's ``--seed -1``)."""
@@ -124,6 +130,7 @@ class TrainResult:
     model: TeamAlgorithm
     eval_callback: TeamEvalCallback | None
     wall_time_s: float
+    diagnostics: dict[str, dict[str, float]] = dataclasses.field(default_factory=dict)
 
     @property
     def d_ex(self) -> int:
@@ -180,7 +187,11 @@ class ExperimentManager:
         cfg, opts = self.cfg, self.opts
         train_env, eval_env, resolved_env = make_envs(cfg, self.seed, n_eval_envs=self.n_eval_envs())
         tb = os.path.join(opts.tensorboard_log, cfg.env_key) if opts.tensorboard_log else None
-        model = make_model(cfg, train_env, seed=self.seed, verbose=opts.verbose, device=opts.device, tensorboard_log=tb)
+        if opts.trained_agent:  # rl-zoo's -i: continue a saved team (and its buffers when beside it)
+            model = load_trained_agent(cfg, opts.trained_agent, train_env, self.seed, opts.device, opts.verbose, tb)
+        else:
+            model = make_model(cfg, train_env, seed=self.seed, verbose=opts.verbose, device=opts.device,
+                               tensorboard_log=tb)
         # Only now, with every input validated, does anything touch the disk.
         if opts.save_path is not None:
             self.save_path = pathlib.Path(opts.save_path)
@@ -207,6 +218,7 @@ class ExperimentManager:
         if self.opts.save_freq > 0:
             callbacks.append(CheckpointCallback(save_freq=max(self.opts.save_freq // n_envs, 1),
                                                 save_path=str(self.save_path), name_prefix="rl_model",
+                                                save_replay_buffer=self.opts.save_replay_buffer,
                                                 verbose=int(self.opts.verbose >= 2)))
         eval_callback = None
         if self.schedule.enabled:
@@ -232,9 +244,13 @@ class ExperimentManager:
         model, eval_env = self.setup()
         assert self.save_path is not None
         callbacks, eval_callback = self.callbacks(eval_env)
+        diagnostics = TrainDiagnostics(DIAGNOSTICS)  # what br-AC's learners log each round, for the record
+        callbacks.append(diagnostics)
         kwargs: dict[str, Any] = {"progress_bar": self.opts.progress}
         if self.opts.log_interval > -1:
             kwargs["log_interval"] = self.opts.log_interval or None
+        if self.opts.trained_agent:
+            kwargs["reset_num_timesteps"] = False  # n_timesteps more, counted on from the saved team's
         try:
             model.learn(self.cfg.n_timesteps, callback=callbacks, **kwargs)
         except KeyboardInterrupt:
@@ -242,9 +258,11 @@ class ExperimentManager:
         if eval_callback is not None and self.schedule.final_eval_episodes > 0:
             eval_callback.final_evaluation(self.schedule.final_eval_episodes, self.seed + FINAL_EVAL_SEED_OFFSET)
         model.save(self.save_path / self.cfg.env_key)
+        if self.opts.save_replay_buffer:
+            model.save_replay_buffer(buffer_beside(self.save_path / f"{self.cfg.env_key}.zip"))
         if self.opts.verbose >= 1:
             print(f"Saved {self.save_path / (self.cfg.env_key + '.zip')}")
-        return TrainResult(self.save_path, model, eval_callback, time.time() - start)
+        return TrainResult(self.save_path, model, eval_callback, time.time() - start, diagnostics.final())
 
 
 def with_hyperparams(cfg: RunConfig, extra: dict[str, Any]) -> RunConfig:

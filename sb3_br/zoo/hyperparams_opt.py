@@ -20,6 +20,8 @@ from typing import Any
 
 # λ of the shared best-response predictions (docs/algorithms.md); 0 keeps the decentralized br-AC.
 BR_CONSENSUS = [0.0, 0.01, 0.1, 1.0]
+# λ of the anchored best response (docs/algorithms.md, "Anchored best response"); 0 is the paper's.
+BR_ANCHOR = [0.0, 1.0, 10.0, 100.0, "bc"]
 
 NET_ARCHS = {"small": [64, 64], "medium": [128, 128], "big": [256, 256]}
 
@@ -48,12 +50,17 @@ def sample_entropy_params(trial: Any) -> dict[str, Any]:
 
 
 def sample_br_params(trial: Any) -> dict[str, Any]:
-    """The best-response model of br-AC: one network (``nature``, Eq. 17) or N-1 (``dyadic``, Eq. 18).
+    """The best-response model of br-AC: one network (``nature``, Eq. 17) or N-1 (``dyadic``, Eq. 18),
+    and the deviations that constrain it (``br_anchor``, ``br_leader_gradient``, ``br_target``;
+    ``docs/algorithms.md``, "Anchored best response").
 
     The ablation switches ``use_native_critic`` and ``use_best_response`` are not tuned: they stay
     on (their default) unless a config sets them (``docs/algorithms.md``, "Ablations").
     """
-    return {"br_mode": trial.suggest_categorical("br_mode", ["dyadic", "nature"])}
+    return {"br_mode": trial.suggest_categorical("br_mode", ["dyadic", "nature"]),
+            "br_anchor": trial.suggest_categorical("br_anchor", BR_ANCHOR),
+            "br_leader_gradient": trial.suggest_categorical("br_leader_gradient", [True, False]),
+            "br_target": trial.suggest_categorical("br_target", ["br", "stored"])}
 
 
 def one_team(hyperparams: Mapping[str, Any]) -> bool:
@@ -62,32 +69,39 @@ def one_team(hyperparams: Mapping[str, Any]) -> bool:
     return not isinstance(teams, Mapping) or len({str(t) for t in teams.values()}) <= 1
 
 
-def sample_consensus_params(trial: Any, hyperparams: Mapping[str, Any] | None) -> dict[str, Any]:
-    """``br_consensus`` (§6.2) for an entry of one team; nothing without the entry or with several teams
-    (whose opponents have other objectives to predict than agent i's teammates)."""
-    if hyperparams is None or not one_team(hyperparams):
+def sample_consensus_params(trial: Any, hyperparams: Mapping[str, Any] | None,
+                            n_agents: int | None = None) -> dict[str, Any]:
+    """``br_consensus`` (§6.2) for an entry of one team of at least 3 agents; nothing without the entry,
+    with several teams (whose opponents have other objectives to predict than agent i's teammates) or
+    with ``n_agents`` < 3 (agent i's prediction of j has no teammate besides i and j to agree with:
+    λ would have no effect and warn every trial)."""
+    if hyperparams is None or not one_team(hyperparams) or (n_agents is not None and n_agents < 3):
         return {}
     return {"br_consensus": trial.suggest_categorical("br_consensus", BR_CONSENSUS)}
 
 
-def sample_br_td3_params(trial: Any, hyperparams: Mapping[str, Any] | None = None) -> dict[str, Any]:
-    """Sampler for br-TD3."""
+def sample_br_td3_params(trial: Any, hyperparams: Mapping[str, Any] | None = None,
+                         n_agents: int | None = None) -> dict[str, Any]:
+    """Sampler for br-TD3 (``n_agents``: the entry's team size, for ``br_consensus``)."""
     return {**sample_off_policy_params(trial), **sample_noise_params(trial), **sample_br_params(trial),
-            **sample_consensus_params(trial, hyperparams)}
+            **sample_consensus_params(trial, hyperparams, n_agents)}
 
 
-def sample_br_sac_params(trial: Any, hyperparams: Mapping[str, Any] | None = None) -> dict[str, Any]:
-    """Sampler for br-SAC."""
+def sample_br_sac_params(trial: Any, hyperparams: Mapping[str, Any] | None = None,
+                         n_agents: int | None = None) -> dict[str, Any]:
+    """Sampler for br-SAC (``n_agents``: the entry's team size, for ``br_consensus``)."""
     return {**sample_off_policy_params(trial), **sample_entropy_params(trial), **sample_br_params(trial),
-            **sample_consensus_params(trial, hyperparams)}
+            **sample_consensus_params(trial, hyperparams, n_agents)}
 
 
-def sample_td3_like_params(trial: Any, hyperparams: Mapping[str, Any] | None = None) -> dict[str, Any]:
+def sample_td3_like_params(trial: Any, hyperparams: Mapping[str, Any] | None = None,
+                           n_agents: int | None = None) -> dict[str, Any]:
     """Sampler for MADDPG and ITD3."""
     return {**sample_off_policy_params(trial), **sample_noise_params(trial)}
 
 
-def sample_sac_like_params(trial: Any, hyperparams: Mapping[str, Any] | None = None) -> dict[str, Any]:
+def sample_sac_like_params(trial: Any, hyperparams: Mapping[str, Any] | None = None,
+                           n_agents: int | None = None) -> dict[str, Any]:
     """Sampler for MASAC and ISAC."""
     return {**sample_off_policy_params(trial), **sample_entropy_params(trial)}
 

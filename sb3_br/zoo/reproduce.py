@@ -285,6 +285,8 @@ def run_one(spec: RunSpec, device: str = "auto", single_thread: bool = False) ->
     n_evals = 0 if result.eval_callback is None else result.eval_callback.n_evaluations
     done = {"settings": spec.settings(), "d_ex": result.d_ex, "d_ev": result.d_ev, "n_evaluations": n_evals,
             "num_timesteps": int(result.model.num_timesteps), "wall_time_s": round(result.wall_time_s, 2)}
+    if result.diagnostics:  # br-AC's training diagnostics at the end of the run, per agent
+        done["diagnostics"] = result.diagnostics
     write_text(spec.path / DONE_FILE, json.dumps(done, indent=2, sort_keys=True))
     return write_record(spec)
 

@@ -68,6 +68,8 @@ class RunSummary:
     :param last_k_success: the mean success rate of the last ``final_k`` evaluations (the old final score,
         kept to compare with)
     :param last_k_return: the same for the team return
+    :param diagnostics: agent -> the training diagnostics of its learner over the last rounds
+        (``br_error``, ... : :class:`~sb3_br.common.callbacks.TrainDiagnostics`), where it logs any
     """
 
     label: str
@@ -90,6 +92,7 @@ class RunSummary:
     auc_return: float | None = None
     last_k_success: float | None = None
     last_k_return: float | None = None
+    diagnostics: dict[str, dict[str, float]] | None = None
 
     @property
     def has_final_evaluation(self) -> bool:
@@ -137,6 +140,7 @@ class RunSummary:
                 auc_return=_optional(data.get("auc_return"), float),
                 last_k_success=_optional(data.get("last_k_success"), float),
                 last_k_return=_optional(data.get("last_k_return"), float),
+                diagnostics=data.get("diagnostics"),
             )
         except (TypeError, ValueError) as e:
             raise ValueError(f"{source}: {e}") from e
@@ -285,6 +289,8 @@ def collect_run(run_folder: str | os.PathLike, results: str | os.PathLike, setti
         target.parent / npz_name, label, setting, seed, final_k=final_k, d_ev=done.get("d_ev"),
         d_ex=done.get("d_ex"), wall_time_s=done.get("wall_time_s"), n_timesteps=done.get("num_timesteps"),
         evaluations_file=npz_name)
+    if done.get("diagnostics"):
+        summary = dataclasses.replace(summary, diagnostics=done["diagnostics"])
     return summary.to_json(target, None if settings is None else {"settings": settings})
 
 

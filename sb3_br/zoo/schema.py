@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from envs.core import WorldConfig
-from sb3_br.common.br.learner import COST_ESTIMATES
+from sb3_br.common.br.learner import BR_TARGETS, COST_ESTIMATES, check_anchor
 from sb3_br.common.br.policies import BR_MODES
 from sb3_br.common.br.teams import OPPONENT_MODES
 from sb3_br.common.team import TeamAlgorithm
@@ -69,6 +69,14 @@ def _teams(v: Any) -> str | None:
     ok = v is None or (isinstance(v, dict) and all(
         isinstance(k, str) and not isinstance(t, bool) and isinstance(t, (str, int)) and t != "" for k, t in v.items()))
     return None if ok else "a mapping of agent names to team names (e.g. {adversary_0: adversaries, agent_0: good})"
+
+
+def _br_anchor(v: Any) -> str | None:
+    try:
+        check_anchor(v)
+    except ValueError:
+        return "a number >= 0 or 'bc' (behaviour cloning alone)"
+    return None
 
 
 def _anything(v: Any) -> str | None:
@@ -180,6 +188,8 @@ _ALGO_TYPES: dict[str, Check] = {
     "teams": _teams,  # §6.1 (docs/algorithms.md, "Competitive and mixed teams")
     "opponents": _choice(*OPPONENT_MODES),
     "br_consensus": _NON_NEGATIVE,  # §6.2: λ of the shared best-response predictions
+    "br_anchor": _br_anchor,  # λ of the anchored best response, or 'bc' (docs/algorithms.md, "Anchored")
+    "br_target": _choice(*BR_TARGETS),
     "policy_delay": _pos_int,
     "target_policy_noise": _NON_NEGATIVE,
     "target_noise_clip": _NON_NEGATIVE,

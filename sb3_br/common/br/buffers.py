@@ -76,6 +76,24 @@ class JointReplayBuffer(ReplayBuffer):
         env_indices = np.random.randint(0, high=self.n_envs, size=(len(batch_inds),))
         return self._samples_at(batch_inds, env_indices, env), (batch_inds, env_indices)
 
+    def next_joint_actions(self, slots: np.ndarray, worlds: np.ndarray) -> tuple[th.Tensor, th.Tensor]:
+        """The joint action that followed each cell ``(slots, worlds)`` in its world, and where it is known.
+
+        The cell's successor is the next row of the same column when that row has been written
+        (not the newest row, not the oldest one a full buffer overwrites next), the cell did not
+        end its episode (``dones``: terminated or cut by a time limit), and the next row's
+        observation is this cell's next observation (a row that agents leaving early packed from
+        other worlds, ``agent_view.PendingRows``, starts elsewhere). Returns ``(actions (batch,
+        sum d), valid (batch, 1) bool)``; the actions where ``valid`` is False are meaningless.
+        """
+        slots, worlds = np.asarray(slots), np.asarray(worlds)
+        following = (slots + 1) % self.buffer_size
+        written = following != self.pos if self.full else following < self.pos
+        continues = np.all(self.observations[following, worlds] == self.next_observations[slots, worlds], axis=-1)
+        valid = written & (self.dones[slots, worlds] == 0) & continues
+        return (self.to_torch(self.actions[following, worlds]),
+                th.as_tensor(valid.reshape(-1, 1), device=self.device))
+
     def _get_samples(self, batch_inds: np.ndarray, env: VecNormalize | None = None) -> ReplayBufferSamples:
         env_indices = np.random.randint(0, high=self.n_envs, size=(len(batch_inds),))
         return self._samples_at(batch_inds, env_indices, env)

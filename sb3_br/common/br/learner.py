@@ -4,6 +4,7 @@ best-response objective with teammates and opponents (§6.1), the shared predict
 from __future__ import annotations
 
 import functools
+import math
 import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -32,7 +33,28 @@ from sb3_br.common.updates import LossLog
 from sb3_br.common.utils import DEFAULT_NET_ARCH, with_defaults
 
 COST_ESTIMATES = ("max", "paper_min")
+BR_TARGETS = ("br", "stored")
+BR_ANCHOR_BC = "bc"
+# What every br learner logs each round under train/ (log_diagnostics; docs/algorithms.md, "Diagnostics").
+DIAGNOSTICS = ("br_error", "br_error_const", "br_saturation", "br_optimism", "native_grad_share", "cost_rate")
+SATURATION = 0.95
 Rows = tuple[np.ndarray, np.ndarray]
+
+
+def check_anchor(value: Any) -> float | str:
+    """``br_anchor`` as a float >= 0, or ``"bc"``; a one-line ``ValueError`` otherwise."""
+    if value == BR_ANCHOR_BC:
+        return BR_ANCHOR_BC
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
+        raise ValueError(f"br_anchor must be a finite number >= 0 or {BR_ANCHOR_BC!r} (behaviour cloning alone), "
+                         f"got {value!r}.")
+    return float(value)
+
+
+def anchor_distance(predicted: th.Tensor, stored_others: th.Tensor) -> th.Tensor:
+    """``mean_b ‖π_br(s_i, a_i) − a_-i‖²``: the squared distance of the best response's prediction at
+    the stored own action to what the others did, summed over their action dimensions, batch mean."""
+    return (predicted - stored_others).pow(2).sum(dim=1).mean()
 
 
 def cost_estimate(rewards: th.Tensor, agent_index: int, mode: str = "max", team: Sequence[int] | None = None) -> th.Tensor:
@@ -85,6 +107,18 @@ class BRLearnerMixin:
     :param br_consensus: λ >= 0 of the shared best-response predictions (§6.2, Eq. 20): the br loss
         for agent j adds λ times the mean squared distance to the teammates' predictions of j
         (:mod:`sb3_br.common.br.consensus`); 0 (default) is off. Needs the team's seam (``learners="local"``)
+    :param br_anchor: λ >= 0 of the anchored best response (a deviation from Eq. 18, off by default):
+        the br heads' loss adds ``λ · mean ‖π_br(s_i, a_i) − a_-i‖²`` with the batch's stored ``a_i``
+        and ``a_-i`` (agent i stores the others' actions anyway: no communication); ``"bc"`` trains
+        the heads by that behaviour-cloning term alone. 0 (default): the paper's unconstrained maximizer
+    :param br_leader_gradient: ``True`` (default, the paper): the actor's gradient reaches ``a_i``
+        also through π_br's input (the leader anticipates the followers' response); ``False``
+        detaches that input, so the actor treats the predicted teammates as fixed (simultaneous moves)
+    :param br_target: where the task critic's target takes the others' next actions ``a_-i'``:
+        ``"br"`` (default, Eq. 16) from ``π_br†(s_i', a_i')``; ``"stored"`` from the others' stored
+        next actions, the joint action of the agent's next row of the same world. Where no such row
+        is known (an episode end, the newest row, a row packed from other worlds by agents that
+        left early, a batch handed in without its rows), π_br†'s prediction stands in
 
     Defaults that differ from SB3's are :attr:`default_kwargs`: (64, 64) hidden layers (Table A3)
     and the fused networks (``policy_kwargs={"fused": True}``; ``False`` gives SB3's separate
@@ -92,6 +126,10 @@ class BRLearnerMixin:
     """
 
     layout: AgentLayout
+    # Options a model saved before they existed does not restore: the paper's behaviour.
+    br_anchor: float | str = 0.0
+    br_leader_gradient: bool = True
+    br_target_actions: str = "br"
     # The algorithm's defaults where they differ from SB3's: the one place they are set (with_defaults).
     default_kwargs: ClassVar[dict[str, Any]] = {"policy_kwargs": {"net_arch": DEFAULT_NET_ARCH, "fused": True}}
 
@@ -108,11 +146,19 @@ class BRLearnerMixin:
         agent_teams: Sequence[str] | None = None,
         opponents: str = "zero_sum",
         br_consensus: float = 0.0,
+        br_anchor: float | str = 0.0,
+        br_leader_gradient: bool = True,
+        br_target: str = "br",
         _init_setup_model: bool = True,
         **kwargs: Any,
     ) -> None:
         check_opponents(opponents)
         br_consensus = check_consensus(br_consensus)
+        br_anchor = check_anchor(br_anchor)
+        if br_target not in BR_TARGETS:
+            raise ValueError(f"br_target must be one of {BR_TARGETS}, got {br_target!r}.")
+        if not isinstance(br_leader_gradient, (bool, np.bool_)):
+            raise ValueError(f"br_leader_gradient must be True or False, got {br_leader_gradient!r}.")
         if cost_estimate not in COST_ESTIMATES:
             raise ValueError(f"cost_estimate must be one of {COST_ESTIMATES}, got {cost_estimate!r}.")
         if kwargs.get("n_steps", 1) != 1:
@@ -128,6 +174,10 @@ class BRLearnerMixin:
         self.agent_teams = None if agent_teams is None else tuple(str(t) for t in agent_teams)
         self.opponents = opponents
         self.br_consensus = br_consensus
+        self.br_anchor = br_anchor
+        self.br_leader_gradient = bool(br_leader_gradient)
+        # Not 'br_target': that name is the target network π_br† (_create_aliases).
+        self.br_target_actions = br_target
         # The team's seam of the shared predictions (BRTeam._shared_predictions for this agent): never saved.
         self.shared_predictions: Any = None
         if _init_setup_model:
@@ -155,6 +205,9 @@ class BRLearnerMixin:
             )
         if self.br_consensus > 0 and not self.use_best_response:
             raise ValueError("br_consensus shares best-response predictions; it needs use_best_response=True.")
+        for key, off in (("br_anchor", self.br_anchor == 0), ("br_leader_gradient", self.br_leader_gradient)):
+            if not off and not self.use_best_response:
+                raise ValueError(f"{key} changes the best response; it needs use_best_response=True.")
         self.replay_buffer_class = JointReplayBuffer
         self.replay_buffer_kwargs = {**self.replay_buffer_kwargs, "layout": layout}
         self.policy_kwargs = {
@@ -179,12 +232,29 @@ class BRLearnerMixin:
         self.opponent_critic_target = self.policy.opponent_critic_target
 
     # ------------------------------------------------------------------ teams (§6.1) and shared predictions (§6.2)
-    def next_others(self, data: ReplayBufferSamples, next_own: th.Tensor) -> th.Tensor:
-        """Step 3's ``a_-i'``: ``π_br†(s_i', a_i')``, or without a best response the stored ``a_-i``
-        (agent i stores no next actions of the others; docs/algorithms.md "Ablations")."""
+    @property
+    def uses_stored_next_actions(self) -> bool:
+        """Whether the task target reads the others' stored next actions: ``br_target="stored"``, and
+        always without a best response (docs/algorithms.md, "Ablations")."""
+        return self.br_target_actions == "stored" or not self.use_best_response
+
+    def next_others(self, data: ReplayBufferSamples, next_own: th.Tensor, rows: Rows | None = None) -> th.Tensor:
+        """Step 3's ``a_-i'``: ``π_br†(s_i', a_i')`` (Eq. 16), or with ``br_target="stored"`` and
+        without a best response the others' stored next actions, the joint action of the next row of
+        the same world (:meth:`JointReplayBuffer.next_joint_actions`). Where that row is unknown
+        (an episode end, the newest row, ``rows=None``), π_br†'s prediction stands in, and without a
+        best response the row's own ``a_-i``."""
+        policy = self.policy  # type: ignore[attr-defined]
         if self.br_target is not None:  # type: ignore[attr-defined]
-            return self.br_target(data.next_observations, next_own)  # type: ignore[attr-defined]
-        return self.policy.others_action(data.actions)  # type: ignore[attr-defined]
+            fallback = self.br_target(data.next_observations, next_own)  # type: ignore[attr-defined]
+            if self.br_target_actions == "br":
+                return fallback
+        else:
+            fallback = policy.others_action(data.actions)
+        if rows is None:
+            return fallback
+        stored, valid = self.replay_buffer.next_joint_actions(*rows)  # type: ignore[attr-defined]
+        return th.where(valid, policy.others_action(stored), fallback)
 
     def native_target(self, cost: th.Tensor, data: ReplayBufferSamples, next_own: th.Tensor) -> th.Tensor | None:
         """Eq. 15: ``ĉ_i + γ(1-d) max_k Q_nat,k†(s_i', a_i')`` (a cost is minimized, so the
@@ -222,12 +292,38 @@ class BRLearnerMixin:
     @property
     def br_single_backward(self) -> bool:
         """Whether br-TD3's actor and best response share one backward: every head's objective is
-        ``±Q_int,1`` (teammates and zero-sum opponents) and no shared predictions enter."""
-        return not self.roles.general_sum and self.br_consensus == 0
+        ``±Q_int,1`` (teammates and zero-sum opponents), no shared predictions enter and no anchor."""
+        return not self.roles.general_sum and self.br_consensus == 0 and self.br_anchor == 0
+
+    def leader_others(self, obs: th.Tensor, act: th.Tensor) -> th.Tensor:
+        """The others' actions in the actor loss: ``π_br(s_i, ã_i)``, with ``ã_i`` detached in
+        π_br's input when ``br_leader_gradient=False`` (simultaneous moves: no gradient through the
+        anticipated response to ``ã_i``)."""
+        return self.br(obs, act if self.br_leader_gradient else act.detach())
 
     def best_response_loss(self, obs: th.Tensor, act: th.Tensor, rows: Rows | None = None,
+                           losses: LossLog | None = None, stored: th.Tensor | None = None) -> tuple[th.Tensor, th.Tensor]:
+        """The followers' loss for the leader's (detached) action ``act``: ``(loss, value to log)``,
+        the task terms of :meth:`task_response_loss` plus, with ``br_anchor=λ``, ``λ`` times
+        :func:`anchor_distance` at the batch's stored joint action ``stored`` (``"bc"``: that
+        distance alone). The anchor's value is logged as ``br_anchor_loss``.
+        """
+        if self.br_anchor == 0:
+            return self.task_response_loss(obs, act, rows, losses)
+        if stored is None:
+            raise ValueError("br_anchor needs the batch's stored joint actions (stored=data.actions).")
+        policy = self.policy  # type: ignore[attr-defined]
+        distance = anchor_distance(self.br(obs, policy.own_action(stored)), policy.others_action(stored))
+        if losses is not None:
+            losses.add("br_anchor_loss", distance.detach())
+        if self.br_anchor == BR_ANCHOR_BC:
+            return distance, distance.detach()
+        loss, value = self.task_response_loss(obs, act, rows, losses)
+        return loss + self.br_anchor * distance, value + self.br_anchor * distance.detach()
+
+    def task_response_loss(self, obs: th.Tensor, act: th.Tensor, rows: Rows | None = None,
                            losses: LossLog | None = None) -> tuple[th.Tensor, th.Tensor]:
-        """The followers' loss for the leader's (detached) action ``act``: ``(loss, value to log)``.
+        """The followers' task loss (Eq. 18 and §6.1-6.2) for the leader's (detached) action ``act``.
 
         A sum of one term per head, each reaching only its own head: a teammate maximizes
         ``Q_int,1(s_i, (a_i, â_-i))``, a zero-sum opponent minimizes it, a general-sum opponent j
@@ -284,9 +380,10 @@ class BRLearnerMixin:
         return self.shared_predictions(*rows)
 
     def sample_batch(self, batch_size: int) -> tuple[ReplayBufferSamples, Rows | None]:
-        """Step 1: a batch of ``D_i``, with its rows when shared predictions need them (the same draws either way)."""
+        """Step 1: a batch of ``D_i``, with its rows when shared predictions or the stored next
+        actions need them (the same draws either way)."""
         buffer = self.replay_buffer  # type: ignore[attr-defined]
-        if self.br_consensus > 0:
+        if self.br_consensus > 0 or self.uses_stored_next_actions:
             return buffer.sample_indexed(batch_size, env=self._vec_normalize_env)  # type: ignore[attr-defined]
         return buffer.sample(batch_size, env=self._vec_normalize_env), None  # type: ignore[attr-defined]
 
@@ -301,6 +398,43 @@ class BRLearnerMixin:
         obs = buffer.to_torch(buffer._normalize_obs(buffer.observations[slots, worlds], None))
         predicted = self.br(obs, self.policy._predict(obs, deterministic=True))  # type: ignore[attr-defined]
         return {j: predicted[:, other_columns(self.layout, j)] for j in self.roles.others}
+
+    def greedy_action(self, obs: th.Tensor) -> th.Tensor:
+        """The actor's action without exploration and without a random draw (for the diagnostics)."""
+        return self.actor(obs)  # type: ignore[attr-defined]
+
+    def log_diagnostics(self, data: ReplayBufferSamples, losses: LossLog) -> None:
+        """What tells whether the best response and the native critic do their job, on the round's
+        last training batch (docs/algorithms.md, "Diagnostics"): nothing is drawn and no parameter moves.
+
+        - ``br_error``: mean ``‖π_br(s_i, a_i) − a_-i‖`` at the stored actions; ``br_error_const``:
+          the same for the batch mean of ``a_-i``, the constant guess it must beat
+        - ``br_saturation``: fraction of π_br's outputs beyond 0.95 of the bound
+        - ``br_optimism``: mean ``Q_int,1(s, (π(s), π_br(s, π(s)))) − Q_int,1(s, (π(s), a_-i))``
+        - ``native_grad_share``: ``mean ‖∇_a Q_nat,1(s, a)‖ / mean ‖∇_a Q_int,1(s, (a, a_-i))‖`` at ``a = π(s)``
+        - ``cost_rate``: fraction of the batch with ``ĉ_i > 0``
+        """
+        policy = self.policy  # type: ignore[attr-defined]
+        obs = data.observations
+        stored_own, stored_others = policy.own_action(data.actions), policy.others_action(data.actions)
+        with th.no_grad():
+            losses.add("cost_rate", (self.agent_cost(data.rewards) > 0).float().mean())
+            act = self.greedy_action(obs)
+            if self.br is not None:
+                predicted = self.br(obs, stored_own)
+                losses.add("br_error", (predicted - stored_others).norm(dim=1).mean())
+                losses.add("br_error_const", (stored_others - stored_others.mean(dim=0, keepdim=True)).norm(dim=1).mean())
+                losses.add("br_saturation", (predicted.abs() > SATURATION).float().mean())
+                q_br = self.critic.q1_forward(obs, policy.joint_action(act, self.br(obs, act)))  # type: ignore[attr-defined]
+                q_stored = self.critic.q1_forward(obs, policy.joint_action(act, stored_others))  # type: ignore[attr-defined]
+                losses.add("br_optimism", (q_br - q_stored).mean())
+        if self.native_critic is not None:
+            own = act.detach().requires_grad_(True)
+            grad_nat = th.autograd.grad(self.native_critic.q1_forward(obs, own).sum(), own)[0]
+            own = act.detach().requires_grad_(True)
+            q_int = self.critic.q1_forward(obs, policy.joint_action(own, stored_others))  # type: ignore[attr-defined]
+            grad_int = th.autograd.grad(q_int.sum(), own)[0]
+            losses.add("native_grad_share", grad_nat.norm(dim=1).mean() / grad_int.norm(dim=1).mean().clamp_min(1e-12))
 
     def store_team_transition(
         self,
