@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import imageio.v2 as imageio
 import numpy as np
 
+from envs.raster import FRAME_SIZE, HEADER
 from sb3_br.demo import main
 
 
@@ -20,6 +22,10 @@ def test_demo_writes_curve_gif_and_model(tmp_path, capsys):
     assert len(record) == 5 and "\n".join(record[2:]) in out
     for name in ("learning_curve.png", "trained_team.gif", "br_td3_team.zip", "evaluations.npz"):
         assert (tmp_path / name).stat().st_size > 0, name
+    # The GIF shows envs.raster's frames: 480x480, the header band on top (GIF palettes shift colours a little).
+    frames = imageio.mimread(tmp_path / "trained_team.gif")
+    assert frames[0].shape[:2] == (FRAME_SIZE, FRAME_SIZE)
+    assert np.abs(frames[0][2, -3, :3].astype(int) - HEADER.astype(int)).max() <= 8
     evaluations = np.load(tmp_path / "evaluations.npz")
     assert len(evaluations["timesteps"]) == 10  # ten evaluations over the run
     assert len(results["trained"].successes) == len(results["random"].successes) == 4
