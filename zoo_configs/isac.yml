@@ -186,14 +186,15 @@ SimpleTag-v3:
 # torch call on the CPU, continuous actions within VMAS's own bounds (u_range), 100-step episodes
 # (max_cycles is VMAS's max_steps). The learner settings are Collection3-v0's, copied and not tuned
 # for VMAS: an `-optimize` search for MADDPG, whose settings every algorithm would then reuse as
-# the benchmark does, is still to be done. 10,000 timesteps (1,250 joint steps of 8 worlds, 100
-# episodes; about 4 minutes of one core for br_td3 on 4-agent transport), 5 evaluations of 10
-# episodes on 10 worlds at once (one 100-step batch each). Success flags
+# the benchmark does, is still to be done. 8,000 timesteps (1,000 joint steps of 8 worlds, 80
+# episodes; br_td3 on 4-agent transport, the costliest, took 330 s of CPU for 10,000 on a busy
+# 2-core machine, so about 4.5 minutes), 4 evaluations of 10 episodes on 10 worlds at once (one
+# 100-step batch each). Success flags
 # (envs.vmas_env.SUCCESS): navigation, every agent on its goal; transport, the package on its goal;
 # balance, the package on its goal and not on the ground; give_way, both agents on their goals.
 VmasNavigation-v0: &vmas
   env_id: "vmas:navigation"
-  n_timesteps: 10000
+  n_timesteps: 8000
   policy: MlpPolicy
   n_envs: 8
   env_kwargs:
