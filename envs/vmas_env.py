@@ -286,8 +286,15 @@ class VmasVecEnv:
 
     @property
     def max_cycles(self) -> int | None:
-        """``max_steps`` under the particle worlds' name (``enjoy`` reads it)."""
+        """``max_steps`` under the particle worlds' name (``enjoy`` reads it; PettingZoo's API test sets it)."""
         return self.max_steps
+
+    @max_cycles.setter
+    def max_cycles(self, value: int | None) -> None:
+        if value is not None and (isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < 1):
+            raise ValueError(f"max_steps must be a positive integer or None, got {value!r}")
+        self.max_steps = None if value is None else int(value)
+        self._env.max_steps = self.max_steps  # VMAS reads it in every step's done()
 
     @property
     def scenario(self) -> Any:
@@ -462,8 +469,12 @@ class VmasParallelEnv(ParallelEnv):
 
     @property
     def max_cycles(self) -> int | None:
-        """Steps after which an episode is truncated (``max_steps``)."""
+        """Steps after which an episode is truncated (``max_steps``); writable, from the next step on."""
         return self._vec.max_steps
+
+    @max_cycles.setter
+    def max_cycles(self, value: int | None) -> None:
+        self._vec.max_cycles = value
 
     @property
     def vec(self) -> VmasVecEnv:

@@ -142,6 +142,11 @@ def test_parallel_env_of_one_world() -> None:
     assert isinstance(rewards["agent_0"], float) and isinstance(infos["agent_0"]["success"], bool)
     with pytest.raises(RuntimeError, match="call reset"):
         env.step({a: np.zeros(2) for a in env.possible_agents})
+    with pytest.warns(UserWarning, match="without specifying any render mode"):
+        assert env.render() is None
+    from pettingzoo.test import parallel_api_test
+
+    parallel_api_test(envs.make("vmas:navigation", n_agents=2), num_cycles=12)  # sets max_cycles = 12
 
 
 @pytest.mark.parametrize(
