@@ -233,7 +233,8 @@ class VmasVecEnv:
                 np.asarray(box.low, dtype=np.float32), np.asarray(box.high, dtype=np.float32), dtype=np.float32
             )
         self._dims = [int(self._action_spaces[a].shape[0]) for a in self.possible_agents]
-        self._success = SUCCESS.get(self.scenario_name)
+        # By name only: a scenario object is the caller's own, whatever its module is called.
+        self._success = SUCCESS.get(self.scenario_name) if isinstance(scenario, str) else None
         world = self._env.world
         self.metadata: dict[str, Any] = {
             "name": f"vmas_{self.scenario_name}",
