@@ -2,7 +2,7 @@
 
 ``python -m sb3_br.demo`` (or ``make demo``) trains a team of two agents on an easy configuration of
 the paper's cooperative-collection world (:mod:`sb3_br.presets`: static goals, a larger goal
-radius, a smaller arena, shorter episodes; the paper's protocol needs hours, see the README),
+radius, a smaller arena, shorter episodes; the paper's protocol needs hours: ``docs/results_table1.md``),
 evaluates it greedily against
 a random team on the same seeds, prints both, and writes to ``demo_output/``:
 
