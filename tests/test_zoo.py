@@ -152,7 +152,7 @@ def test_bad_input_is_one_line_exit_2_and_writes_nothing(tmp_path, capsys, monke
 
 
 def test_bad_input_from_a_real_process(tmp_path):
-    proc = run_cli(["train", "--algo", "nope", "-f", "logs"], tmp_path, timeout=60)
+    proc = run_cli(["train", "--algo", "nope", "--env", "CooperativeCollection-v0", "-f", "logs"], tmp_path, timeout=60)
     assert proc.returncode == 2
     assert proc.stderr.strip().splitlines() == [
         "sb3-br train: error: unknown algorithm 'nope'; known algorithms: br_sac, br_td3, isac, itd3, maddpg, masac"

@@ -57,7 +57,7 @@ def test_entropy_coefficient_ranges(algo: str, tmp_path: pathlib.Path, capsys: p
     monkeypatch.chdir(tmp_path)
     (tmp_path / "tiny.yml").write_text(TINY_CONF)
     for value in ("-0.5", "auto_0", "auto_-1"):
-        code, _, err = call_main(["train", "--algo", algo, "-conf", "tiny.yml", "-f", "logs", "-params",
+        code, _, err = call_main(["train", "--algo", algo, "--env", "CooperativeCollection-v0", "-conf", "tiny.yml", "-f", "logs", "-params",
                                   f"ent_coef:{value}"], capsys)  # fmt: skip
         assert code == 2 and "'ent_coef' must be a number >= 0, 'auto' or 'auto_<initial value > 0>'" in err, err
     assert not (tmp_path / "logs").exists()

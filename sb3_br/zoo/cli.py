@@ -16,6 +16,7 @@ is written to the log folder.
 from __future__ import annotations
 
 import argparse
+import functools
 import shlex
 import sys
 from collections.abc import Sequence
@@ -31,6 +32,18 @@ class _Parser(argparse.ArgumentParser):
 
     def error(self, message: str) -> NoReturn:
         self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+class _DefaultsFormatter(argparse.HelpFormatter):
+    """``--help`` shows each flag's default (one that means something: not None, False or empty) unless
+    its help already says it."""
+
+    def _get_help_string(self, action: argparse.Action) -> str | None:
+        text = action.help or ""
+        shown = action.default not in (None, False, "", argparse.SUPPRESS) and action.option_strings
+        if shown and "default" not in text and "%(default)" not in text:
+            text += " (default: %(default)s)"
+        return text
 
 
 def _add_kwargs_flags(p: argparse.ArgumentParser) -> None:
@@ -51,8 +64,15 @@ def _add_backend_flags(p: argparse.ArgumentParser) -> None:
 
 def _train_parser(sub: Any) -> None:
     p = sub.add_parser("train", help="train a team (or tune it with -optimize)")
-    p.add_argument("--algo", default="br_td3", help="algorithm (sb3_br.algos.ALGOS)")
-    p.add_argument("--env", default="CooperativeCollection-v0", help="env id or config variant")
+    # Required (no default): a bare `sb3-br train` would otherwise start the paper's 1,000,000-step protocol.
+    p.add_argument("--algo", required=True, help="algorithm (sb3_br.algos.ALGOS: br_td3, br_sac, maddpg, masac, "
+                                                 "itd3, isac)")
+    p.add_argument("--env", required=True, help="env id or config variant (an entry of zoo_configs/{algo}.yml, "
+                                                "e.g. EasyCollection-v0 for a run of minutes)")
+    p.add_argument("-i", "--trained-agent", default="", metavar="MODEL.zip",
+                   help="continue training this saved team (its replay buffers too when saved beside it)")
+    p.add_argument("--save-replay-buffer", action="store_true",
+                   help="save every agent's replay buffers with each checkpoint and the final model (for -i)")
     p.add_argument("-conf", "--conf-file", default=None, help="YAML file instead of zoo_configs/{algo}.yml")
     p.add_argument("-f", "--log-folder", default="logs", help="log folder")
     p.add_argument("-tb", "--tensorboard-log", default="", help="TensorBoard log folder")
@@ -174,8 +194,8 @@ def _study_parser(sub: Any) -> None:
 def build_parser() -> argparse.ArgumentParser:
     """The parser of every subcommand."""
     parser = _Parser(prog=PROG, description="rl-zoo style training, tuning and reproduction of br-AC teams.")
-    sub = parser.add_subparsers(dest="command", parser_class=_Parser, metavar="COMMAND",
-                                help="what to do; sb3-br COMMAND --help lists its flags")
+    sub = parser.add_subparsers(dest="command", parser_class=functools.partial(_Parser, formatter_class=_DefaultsFormatter),
+                                metavar="COMMAND", help="what to do; sb3-br COMMAND --help lists its flags")
     for add in (_train_parser, _enjoy_parser, _export_parser, _plot_parser, _reproduce_parser, _study_parser):
         add(sub)
     return parser
@@ -210,7 +230,13 @@ def _train(args: argparse.Namespace, argv: Sequence[str]) -> int:
         eval_freq=args.eval_freq, eval_every_episodes=args.eval_every_episodes, eval_episodes=args.eval_episodes,
         n_eval_envs=args.n_eval_envs, save_freq=args.save_freq, tensorboard_log=args.tensorboard_log,
         verbose=args.verbose, device=args.device, progress=args.progress, log_interval=args.log_interval,
+        trained_agent=args.trained_agent, save_replay_buffer=args.save_replay_buffer,
     )  # fmt: skip
+    if args.verbose >= 1 and not args.optimize_hyperparameters:
+        n_envs = args.n_envs or cfg.n_envs
+        print(f"{PROG} train: {args.algo} on {args.env} ({cfg.env_id}) for {args.n_timesteps or cfg.n_timesteps:,} "
+              f"timesteps on {n_envs} world(s), seed {'random' if args.seed < 0 else args.seed}"
+              + (f", continuing {args.trained_agent}" if args.trained_agent else ""))
     if args.optimize_hyperparameters:
         from sb3_br.zoo.tuning import TuneOptions, hyperparameters_optimization
 

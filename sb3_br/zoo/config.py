@@ -86,6 +86,19 @@ class RunConfig:
     config_file: pathlib.Path | Traversable
     hyperparams: dict[str, Any]
     kwargs_values: dict[str, dict[str, Any]] = field(init=False, repr=False, compare=False)
+    # Command-line flag -> the keys it set over the file ({"-params": ["gamma"], "--env-kwargs": [...]}),
+    # so that an error of a value the flag gave names the flag, not the file.
+    overrides: dict[str, list[str]] = field(default_factory=dict, repr=False, compare=False)
+
+    def blame(self, message: str, flags: tuple[str, ...]) -> str:
+        """Where a build error comes from: ``-params br_mode`` when a key one of ``flags`` set appears
+        in ``message``; else the file and entry, with the keys those flags set."""
+        given = [(flag, key) for flag in flags for key in self.overrides.get(flag, [])]
+        named = [f"{flag} {key}" for flag, key in given if key in message]
+        if named:
+            return ", ".join(named)
+        where = f"{self.config_file} [{self.env_key}]"
+        return where + "".join(f" with {flag} {key}" for flag, key in given)
 
     def __post_init__(self) -> None:
         where = f"{self.config_file} [{self.env_key}]"
@@ -245,7 +258,10 @@ def load_run_config(
             merged[key] = {**merged.get(key, {}), **extra}
     if merged.get("noise_type") is not None and "noise_std" not in merged:
         raise ZooError(f"{where}: 'noise_type' needs 'noise_std'")
-    return RunConfig(algo=algo, env_key=env_key, env_id=env_id, config_file=path, hyperparams=plain(merged))
+    given = {"-params": sorted(overrides), "--env-kwargs": sorted(env_kwargs or {}),
+             "--eval-env-kwargs": sorted(eval_env_kwargs or {})}
+    return RunConfig(algo=algo, env_key=env_key, env_id=env_id, config_file=path, hyperparams=plain(merged),
+                     overrides={flag: keys for flag, keys in given.items() if keys})
 
 
 # ---------------------------------------------------------------------------- environments
@@ -265,7 +281,8 @@ def make_envs(cfg: RunConfig, seed: int, n_envs: int | None = None, n_eval_envs:
             eval_kwargs.setdefault("goals", train_kwargs["goals"])
         eval_env = make_vec(cfg.env_id, n_eval_envs, eval_kwargs)
     except (TypeError, ValueError) as exc:
-        raise ZooError(f"{cfg.config_file} [{cfg.env_key}]: cannot build {cfg.env_id}: {exc}") from None
+        raise ZooError(f"{cfg.blame(str(exc), ('--env-kwargs', '--eval-env-kwargs'))}: cannot build {cfg.env_id}: "
+                       f"{exc}") from None
     resolved = {"env_id": cfg.env_id, "train": plain(train_kwargs), "eval": plain(eval_kwargs)}
     return train_env, eval_env, resolved
 
@@ -281,4 +298,5 @@ def make_model(cfg: RunConfig, env: Any, seed: int | None, verbose: int, device:
         return cfg.algo_class(policy, team_env, seed=seed, verbose=verbose, device=device,
                               tensorboard_log=tensorboard_log, **kwargs)
     except (TypeError, ValueError, KeyError) as exc:
-        raise ZooError(f"{cfg.config_file} [{cfg.env_key}]: cannot build {cfg.algo}: {first_line(exc)}") from None
+        line = first_line(exc)
+        raise ZooError(f"{cfg.blame(line, ('-params', '--env-kwargs'))}: cannot build {cfg.algo}: {line}") from None
