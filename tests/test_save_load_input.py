@@ -157,15 +157,17 @@ def test_atomic_write_removes_the_tmps_of_killed_writers_only(tmp_path: pathlib.
     old_remote = tmp_path / ".m.zip.otherhost-2-00000001.tmp"  # ... and one from two days ago
     legacy_old = tmp_path / ".m.zip.k2j_9xq1.tmp"  # an older sb3-br's mkstemp name, two days old
     legacy_new = tmp_path / ".m.zip.a8b7c6d5.tmp"  # the same, recent: its writer may still run
-    other_target = tmp_path / f".m.zip.bak.{_HOST}-{_dead_pid()}-0123abcd.tmp"  # another file's tmp
-    for p in (dead, alive, remote, old_remote, legacy_old, legacy_new, other_target):
+    other_target = tmp_path / f".m.zip.bak.{_HOST}-{_dead_pid()}-0123abcd.tmp"  # another file's, writer killed
+    other_alive = tmp_path / f".n.zip.{_HOST}-{os.getpid()}-0123abcd.tmp"  # another file's, writer running
+    for p in (dead, alive, remote, old_remote, legacy_old, legacy_new, other_target, other_alive):
         p.write_bytes(b"partial")
     two_days_ago = os.stat(remote).st_mtime - 2 * STALE_TMP_AGE_S
     for p in (old_remote, legacy_old):
         os.utime(p, (two_days_ago, two_days_ago))
     _write_hello(target)
     left = sorted(p.name for p in tmp_path.iterdir())
-    assert left == sorted(p.name for p in (target, alive, remote, legacy_new, other_target))
+    # A killed writer's tmp goes whatever its target (the next checkpoint has another name than the killed one).
+    assert left == sorted(p.name for p in (target, alive, remote, legacy_new, other_alive))
 
 
 def test_a_killed_save_leaves_a_tmp_that_the_next_save_removes(tmp_path: pathlib.Path) -> None:

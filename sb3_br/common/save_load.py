@@ -222,8 +222,15 @@ def _read_json(zf: zipfile.ZipFile, path: pathlib.Path, member: str) -> Any:
         raise ValueError(f"{member} of {path} is not valid JSON ({exc}).") from exc
 
 
+def pkl_path(path: str | os.PathLike) -> pathlib.Path:
+    """``path`` with ``.pkl`` appended when it has no suffix (SB3's ``save_replay_buffer`` convention)."""
+    path = pathlib.Path(path)
+    return path if path.suffix else path.with_name(path.name + ".pkl")
+
+
 def save_buffers_zip(path: str | os.PathLike, buffers: dict[str, Any]) -> pathlib.Path:
-    """Write agent -> replay buffer (agent order kept) into one zip of pickles, atomically."""
+    """Write agent -> replay buffer (agent order kept) into one zip of pickles, atomically, at ``path``
+    (``.pkl`` appended when it has no suffix, as SB3 does); returns the path written."""
     pickles = {name: pickle.dumps(buffer) for name, buffer in buffers.items()}
 
     def write(f: IO[bytes]) -> None:
@@ -232,7 +239,7 @@ def save_buffers_zip(path: str | os.PathLike, buffers: dict[str, Any]) -> pathli
             for name, data in pickles.items():
                 zf.writestr(f"buffers/{name}.pkl", data)
 
-    return atomic_write(path, write)
+    return atomic_write(pkl_path(path), write)
 
 
 def load_buffers_zip(path: str | os.PathLike) -> dict[str, Any]:
@@ -241,6 +248,8 @@ def load_buffers_zip(path: str | os.PathLike) -> dict[str, Any]:
     A file that is not such a zip is a one-line ``ValueError`` saying what it is.
     """
     path = pathlib.Path(path)
+    if not path.exists() and pkl_path(path).exists():  # SB3: "rb" finds the "rb.pkl" save_replay_buffer("rb") wrote
+        path = pkl_path(path)
     if not path.exists():
         raise FileNotFoundError(f"No saved replay buffers at {path}.")
     with _open_zip(path, _BUFFERS_LAYOUT) as zf:

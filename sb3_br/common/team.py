@@ -194,6 +194,7 @@ class TeamAlgorithm(TeamRollout):
             self.agents[name] = learner
         self.set_logger(self.logger)  # train_agents() works before learn(), with a stdout-only logger
         self._eval_mode()
+        self._learners_built()
         self._start_learners()
 
     def _start_learners(self) -> None:
@@ -222,11 +223,15 @@ class TeamAlgorithm(TeamRollout):
         """Every policy in eval mode: acting and predict call the policies directly."""
         for learner in self.agents.values():
             learner.policy.set_training_mode(False)
+
+    def _learners_built(self) -> None:
+        """Once the learners exist: the device they sit on (``"cuda"`` without CUDA is SB3's cpu) and,
+        with ``verbose``, one line saying what was built (once: not again at every ``learn()``)."""
+        self.device = str(next(iter(self.agents.values())).device)
         if self.verbose >= 1:
-            device = next(iter(self.agents.values())).device
             # A team loaded without an env has no worlds yet (predict only, until set_env).
             worlds = f"{self.n_envs} world(s)" if self.env is not None else "no env"
-            print(f"{type(self).__name__}: {self.n_agents} agents on {worlds}, device {device}")
+            print(f"{type(self).__name__}: {self.n_agents} agents on {worlds}, device {self.device}")
 
     # ------------------------------------------------------------------ SB3 protocol
     @property
@@ -349,6 +354,7 @@ class TeamAlgorithm(TeamRollout):
             )
         team.set_logger(team.logger)
         team._eval_mode()
+        team._learners_built()
         team._start_learners()
         return team
 

@@ -57,8 +57,10 @@ def atomic_write(path: str | os.PathLike, write: Callable[[IO[bytes]], None]) ->
     An interrupted write leaves the previous file intact, so a crash mid-run never breaks a
     checkpoint, a log or a figure. The file gets the permissions ``open(path, "wb")`` would give
     (``0o666`` less the umask: 0644 by default, as SB3's saves), not a temporary file's 0600.
-    Temporary files of ``path`` left behind by a killed writer (one whose process is gone, on this
-    host) are removed first; those of a writer still running are never touched.
+    Temporary files left behind in ``path``'s folder by a killed writer (one whose process is gone,
+    on this host), of any target (a checkpoint killed mid-save leaves ``.rl_model_100_steps.zip...tmp``,
+    the next checkpoint has another name), are removed first; those of a writer still running are
+    never touched.
     """
     path = pathlib.Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -83,19 +85,24 @@ def atomic_write(path: str | os.PathLike, write: Callable[[IO[bytes]], None]) ->
     return path
 
 
+# A temporary file of atomic_write, of any target: ``.{target}.{host}-{pid}-{token}.tmp``.
+_TMP_NAME = re.compile(r"\..+\.(?P<host>[A-Za-z0-9-]+)-(?P<pid>\d+)-[0-9a-f]{8}\.tmp")
+
+
 def _remove_stale_tmps(path: pathlib.Path) -> None:
-    """Delete the temporary files of ``path`` whose writer is gone (see :func:`atomic_write`)."""
+    """Delete the temporary files in ``path``'s folder whose writer is gone (see :func:`atomic_write`):
+    of any target when the writer was a process of this host, of ``path`` only otherwise (by age)."""
     ours = re.compile(rf"\.{re.escape(path.name)}\.(?P<host>[A-Za-z0-9-]+)-(?P<pid>\d+)-[0-9a-f]{{8}}\.tmp")
     legacy = re.compile(rf"\.{re.escape(path.name)}\.[a-z0-9_]{{8}}\.tmp")  # tempfile.mkstemp's names
     try:
-        candidates = [p for p in path.parent.iterdir() if p.name.startswith(f".{path.name}.") and p.suffix == ".tmp"]
+        candidates = [p for p in path.parent.iterdir() if p.name.startswith(".") and p.suffix == ".tmp"]
     except OSError:
         return
     for tmp in candidates:
-        match = ours.fullmatch(tmp.name)
+        match = _TMP_NAME.fullmatch(tmp.name)
         if match and match["host"] == _HOST and os.name == "posix":
             stale = not _pid_alive(int(match["pid"]))
-        elif match or legacy.fullmatch(tmp.name):
+        elif ours.fullmatch(tmp.name) or legacy.fullmatch(tmp.name):
             try:
                 stale = time.time() - tmp.stat().st_mtime > STALE_TMP_AGE_S
             except OSError:

@@ -119,7 +119,8 @@ def figure3(panels: dict[str, dict[str, list[np.ndarray]]], path: str | os.PathL
                 windows.add(w)
             mean, low, high = mean_and_band(smoothed)
             x = np.arange(1, len(mean) + 1)
-            (line,) = ax.plot(x, mean, label=f"{label} ({len(curves)} runs)")
+            # One evaluation is one point: without a marker the line (and the band) would be invisible.
+            (line,) = ax.plot(x, mean, label=f"{label} ({len(curves)} runs)", marker="o" if len(x) == 1 else None)
             ax.fill_between(x, low, high, color=line.get_color(), alpha=0.25, linewidth=0)
         ax.set_title(f"{setting} goals")
         ax.set_xlabel("evaluation")
@@ -170,7 +171,10 @@ def plot_learning_curves(algos: Sequence[str], env_key: str, log_folder: str, ou
         stacked = np.stack([c[:n] for c in curves])
         x = data[0]["timesteps"][:n]
         mean, std = stacked.mean(axis=0), stacked.std(axis=0)
-        (line,) = ax.plot(x, mean, label=f"{algo} ({len(curves)} runs)")
+        # One evaluation is one point: without a marker the line (and the band) would be invisible.
+        (line,) = ax.plot(x, mean, label=f"{algo} ({len(curves)} runs)", marker="o" if len(x) == 1 else None)
+        if len(x) == 1:
+            ax.errorbar(x, mean, yerr=std, color=line.get_color(), capsize=4, linewidth=0, elinewidth=1)
         ax.fill_between(x, mean - std, mean + std, color=line.get_color(), alpha=0.2, linewidth=0)
     if not found:
         plt.close(fig)

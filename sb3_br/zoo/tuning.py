@@ -30,6 +30,7 @@ from typing import Any
 
 from sb3_br.zoo.callbacks import TrialEvalCallback
 from sb3_br.zoo.config import RunConfig, make_envs, make_model
+from sb3_br.zoo.environments import make_env
 from sb3_br.zoo.exp_manager import EVAL_SEED_OFFSET, TrainOptions, eval_schedule, with_hyperparams
 from sb3_br.zoo.hyperparams_opt import HYPERPARAMS_SAMPLER
 from sb3_br.zoo.schema import plain, validate_hyperparams
@@ -175,11 +176,17 @@ class Objective:
     def __init__(self, cfg: RunConfig, opts: TrainOptions, tune: TuneOptions) -> None:
         self.cfg, self.opts, self.tune = cfg, opts, tune
         self.n_evaluations = _n_evaluations(cfg, tune)
+        # The entry's team size (one world built once): br_consensus is only sampled where it can act.
+        try:
+            self.n_agents = len(make_env(cfg.env_id, **cfg.env_kwargs).possible_agents)
+        except (TypeError, ValueError) as exc:
+            raise ZooError(f"{cfg.blame(str(exc), ('--env-kwargs',))}: cannot build {cfg.env_id}: {exc}") from None
 
     def __call__(self, trial: Any) -> float:
         """Train one configuration; pruned trials raise ``optuna.TrialPruned``."""
         optuna = _import_optuna()
-        sampled = HYPERPARAMS_SAMPLER[self.cfg.algo](trial, self.cfg.hyperparams)  # the entry: br_consensus or not
+        # The entry and its team size decide whether br_consensus is sampled.
+        sampled = HYPERPARAMS_SAMPLER[self.cfg.algo](trial, self.cfg.hyperparams, n_agents=self.n_agents)
         validate_hyperparams(sampled, self.cfg.algo_class, "sampler")
         trial.set_user_attr("hyperparams", plain(sampled))
         cfg = with_hyperparams(self.cfg, sampled)
