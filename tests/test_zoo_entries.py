@@ -1,4 +1,4 @@
-"""Every kind of zoo entry (a particle world, each of mpe2's worlds) through train, then enjoy
+"""Every kind of zoo entry (a particle world, each of mpe2's worlds, a VMAS scenario) through train, then enjoy
 with and without ``--gif``: the same env builder serves every subcommand."""
 
 from __future__ import annotations
@@ -22,7 +22,12 @@ def _entries_by_kind() -> list[str]:
     data = yaml.safe_load((CONFIG_DIR / "br_td3.yml").read_text())
     mpe2 = sorted(k for k, v in data.items() if isinstance(v, dict) and str(v.get("env_id", "")).startswith(MPE2_PREFIX))
     assert {"SimpleTag-v3", "SimpleSpread-v3", "SimpleAdversary-v3"} <= set(mpe2)
-    return ["CooperativeCollection-v0", *mpe2]
+    kinds = ["CooperativeCollection-v0", *mpe2]
+    try:  # VMAS (extra [vmas]): one entry of the kind, its worlds are stepped by one torch call
+        import vmas  # noqa: F401
+    except ImportError:
+        return kinds
+    return [*kinds, "VmasNavigation-v0"]
 
 
 ENTRIES = _entries_by_kind()
