@@ -1,4 +1,4 @@
-# The benchmark: all 8 algorithms on three cooperative settings, 8 seeds each, the same budget
+# The benchmark: all 8 algorithms on six cooperative settings (three particle/mpe2 worlds, three VMAS), 8 seeds each, the same budget
 # for every algorithm and the hyperparameters of the zoo configs (zoo_configs/{algo}.yml, entries
 # EasyCollection-v0, Collection3-v0 and SimpleSpread-v3: the same learner settings in every file).
 # The report is rliable's (interquartile mean with stratified-bootstrap intervals, performance
@@ -24,6 +24,12 @@ settings:
   - {name: collection3, env: Collection3-v0}
   # mpe2's simple_spread_v3 with continuous actions (no success flag: ranked on the normalized return).
   - {name: spread, env: SimpleSpread-v3}
+  # VMAS (envs/vmas_env.py, docs/guides/vmas.md): 3 agents to their goals; 3 agents carrying a package on a
+  # line to its goal; 2 agents swapping sides through a one-agent passage (one must give way). Success:
+  # the adapter's flag from the scenario's state (docs/guides/vmas.md). Settings untuned (the benchmark's).
+  - {name: vmas_navigation, env: VmasNavigation-v0}
+  - {name: vmas_balance, env: VmasBalance-v0}
+  - {name: vmas_give_way, env: VmasGiveWay-v0}
 variants:
   - {name: br_td3-d, algo: br_td3-d}
   - {name: br_td3-n, algo: br_td3-n}

@@ -171,10 +171,12 @@ class ExperimentManager:
         """Worlds of the evaluation env: enough to play side by side every evaluation that can fall
         due in one step (B training worlds end at most B episodes at once, crossing at most
         ``ceil(B / k)`` multiples of ``eval_every_episodes``), or ``eval_worlds`` when each
-        evaluation spreads its episodes over that many worlds; external envs, which cannot seed
-        their copies one by one, evaluate one after another in one world."""
+        evaluation spreads its episodes over that many worlds. External PettingZoo envs (SuperSuit
+        copies, one Python env each, that cannot be seeded one by one) evaluate one after another
+        in one world; VMAS steps all its worlds in one call, so it gets them (seeded as one stream)."""
         every, n_envs = self.schedule.eval_every_episodes, int(self.cfg.n_envs)
-        if ":" in str(self.cfg.env_id):
+        env_id = str(self.cfg.env_id)
+        if ":" in env_id and not env_id.startswith("vmas:"):
             return self.opts.n_eval_envs
         if self.schedule.eval_worlds > 1:
             return max(self.opts.n_eval_envs, self.schedule.eval_worlds)
