@@ -149,6 +149,8 @@ class BRTD3Learner(BRLearnerMixin, TD3):
                         else:
                             losses.add("br_loss", -q_int.detach().mean() * (sum(head_signs) / len(head_signs)))
                             losses.add("br_opponent_loss", q_int.detach().mean())  # zero-sum: minimize Q_int,1
+                            if any(sign > 0 for sign in head_signs):  # each side apart: they cancel in br_loss
+                                losses.add("br_teammate_loss", -q_int.detach().mean())
                 else:
                     # General-sum opponents (their own critics), shared predictions or the anchor: two passes.
                     self.actor.optimizer.zero_grad()

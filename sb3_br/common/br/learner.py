@@ -330,7 +330,10 @@ class BRLearnerMixin:
         maximizes ``Q_j,1^(i)(s_i, (a_i, â_-i))``; with ``br_consensus=λ`` each head j with
         teammates to compare adds ``λ`` times the mean squared distance to their predictions of j
         (``rows``: the batch's rows, for the team's seam). The logged value is the mean of the
-        heads' terms (with one team: ``-mean Q_int,1``, the cooperative loss).
+        heads' terms (with one team: ``-mean Q_int,1``, the cooperative loss); with opponents the
+        opponents' and the teammates' heads are also logged apart (``br_opponent_loss``,
+        ``br_teammate_loss``): a zero-sum opponent's term is the teammates' negated, so with one of
+        each the mean is 0 by construction.
         """
         policy, roles = self.policy, self.roles  # type: ignore[attr-defined]
         predicted = self.br(obs, act)
@@ -366,8 +369,11 @@ class BRLearnerMixin:
             if losses is not None and distances:
                 losses.add("br_consensus_distance", th.stack(distances).mean())
         opponents = [value for value, role in zip(values, roles.roles) if role != TEAMMATE]
-        if losses is not None and opponents:  # the heads' terms cancel in the mean when a zero-sum pair meets
-            losses.add("br_opponent_loss", th.stack(opponents).mean())
+        teammates = [value for value, role in zip(values, roles.roles) if role == TEAMMATE]
+        if losses is not None and opponents:  # the heads' terms cancel in the mean when a zero-sum pair meets,
+            losses.add("br_opponent_loss", th.stack(opponents).mean())  # so each side is logged on its own
+            if teammates:
+                losses.add("br_teammate_loss", th.stack(teammates).mean())
         return loss, th.stack(values).mean()
 
     def _shared(self, rows: Rows | None) -> consensus.SharedPredictions:
