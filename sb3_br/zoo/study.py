@@ -489,6 +489,41 @@ def paired_report(study: Study, records: Mapping[int, Record], no_success: Colle
                           [s.name for s in study.settings], no_success=sorted(no_success), titles=titles)
 
 
+def diagnostics_table(study: Study, records: Mapping[int, Record]) -> str:
+    """Markdown: per setting and variant, the final value of each training diagnostic that its
+    records hold (``br_error``, ...; the mean of the last rounds, :class:`~sb3_br.common.callbacks.TrainDiagnostics`),
+    mean over agents, then mean ± std over seeds; empty when no record holds any."""
+    from sb3_br.common.br.learner import DIAGNOSTICS
+
+    rows = []
+    for setting in study.settings:
+        for variant in study.variants:
+            runs = [r.summary for r in records.values()
+                    if r.summary.setting == setting.name and r.summary.label == variant.name and r.summary.diagnostics]
+            if not runs:
+                continue
+            cells = []
+            for key in DIAGNOSTICS:
+                per_run = [float(np.mean(values)) for s in runs
+                           if (values := [d[key] for d in (s.diagnostics or {}).values() if key in d])]
+                cells.append(_mean_std(per_run, 3) if len(per_run) == len(runs) else "—")
+            rows.append(f"| {setting.name} | {variant.name} | {len(runs)} | " + " | ".join(cells) + " |")
+    if not rows:
+        return ""
+    return "\n".join([
+        "## Training diagnostics at the end of the run",
+        "",
+        "Each learner's diagnostics (docs/algorithms.md, \"Diagnostics\") over its last 50 training rounds, mean over "
+        "the agents, then mean ± std over seeds; '—' where a variant has no such part (no best response, no native "
+        "critic). br_error_const is the error of the constant guess (the batch mean of a_-i) that br_error must beat.",
+        "",
+        "| setting | variant | runs | " + " | ".join(DIAGNOSTICS) + " |",
+        "|---|---|---|" + "---|" * len(DIAGNOSTICS),
+        *rows,
+        "",
+    ])
+
+
 def _has_success_flag(env: Any) -> bool:
     """Whether ``env`` reports ``success`` in its infos (the project's worlds do, mpe2's do not)."""
     from sb3_br.common.vec_env import as_team_env
@@ -568,7 +603,7 @@ def run_study(opts: StudyOptions) -> dict[str, pathlib.Path]:
         from sb3_br.zoo.stats import learning_curves_figure
 
         text = study_table(study, specs, records)
-        text += "\n" + paired_report(study, records)
+        text += "\n" + paired_report(study, records) + diagnostics_table(study, records)
         written = {}
         if study.compare == "table1":
             from sb3_br.zoo.paper_compare import comparison_figure, comparison_table, variant_rows
