@@ -136,9 +136,25 @@ def _markdown_modules(app: Any, what: str, name: str, obj: Any, options: Any, li
         lines[:] = ["Its description (spaces, rewards, arguments): :doc:`/environments`."]
 
 
+REPORTS_MARKER = "<!-- study reports: every docs/{name}/{name}.md, listed by docs/conf.py -->"
+
+
+def study_reports(docs: Path) -> list[str]:
+    """The docnames of the study reports that exist now: ``docs/{name}/{name}.md``, as ``sb3-br study`` writes them."""
+    return [f"{p.parent.name}/{p.stem}" for p in sorted(docs.glob("*/*.md")) if p.stem == p.parent.name]
+
+
+def _list_study_reports(app: Any, docname: str, source: list[str]) -> None:
+    """Fill the results page's toctree with the reports present: a study's report comes and goes with its
+    records (removed before a rerun, written again by ``--report-only``), and the site follows."""
+    if docname == "results":
+        source[0] = source[0].replace(REPORTS_MARKER, "\n".join(study_reports(Path(app.srcdir))))
+
+
 def setup(app: Any) -> None:
-    """Register the docstring hooks and the ``autoall`` and ``markdown-docstring`` directives."""
+    """Register the docstring hooks, the study reports' listing and the ``autoall`` and ``markdown-docstring`` directives."""
     app.connect("autodoc-process-docstring", _end_field_lists)
     app.connect("autodoc-process-docstring", _markdown_modules)
+    app.connect("source-read", _list_study_reports)
     app.add_directive("autoall", AutoAll)
     app.add_directive("markdown-docstring", MarkdownDocstring)

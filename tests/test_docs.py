@@ -46,8 +46,8 @@ def test_the_site_builds_without_a_warning(built: sphinx_application.Sphinx):
     # Every page the README and docs/ had before the site: the guides, the algorithms, the results, the reports.
     for page in ("index", "installation", "getting_started", "algorithms", "equations", "notes", "design",
                  "deviations", "results", "results_demo", "results_performance", "results_table1",
-                 "results_studies", "table1", "table1_budget003", "sensitivity/sensitivity", "benchmark/benchmark",
-                 "competitive/competitive", "environments", "api", "guides/team", "guides/multi_agent",
+                 "results_studies", "table1", "table1_budget003", "sensitivity/sensitivity", "competitive/competitive",
+                 "environments", "api", "guides/team", "guides/multi_agent",
                  "guides/competitive", "guides/zoo", "guides/reproduce", "guides/studies", "guides/deployment",
                  "guides/scale_out", "guides/rendering"):
         assert page in pages, page
