@@ -469,7 +469,8 @@ def study_teams_report(study: Study, specs: list[RunSpec], records: dict[int, Re
         "Each cell: a team's final return (the mean over its agents of each agent's mean episode return over the "
         "last evaluations), mean over the recorded seeds with the Student-t 95% interval of that mean; "
         "'—': no recorded run. success (worlds that report it): the final greedy success rate, likewise. "
-        f"The random team's row: uniform random actions, {RANDOM_EPISODES} evaluation episodes, one value.",
+        f"The random team's row: uniform random actions, {RANDOM_EPISODES} evaluation episodes, one value. "
+        "wall: median wall time of a run.",
         "",
         *teams_table([r.summary for r in records.values()], [s.name for s in study.settings],
                      {v.name: v.column.algo for v in study.variants}, planned, random),

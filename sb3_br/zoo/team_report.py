@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from sb3_br.zoo.plots import mean_and_band, plt, save_figure
-from sb3_br.zoo.run_summary import RunSummary
+from sb3_br.zoo.run_summary import RunSummary, median_wall
 
 LEVEL = 0.95
 _INDEXED = re.compile(r"(.+)_\d+")
@@ -86,14 +86,16 @@ def teams_table(runs: Sequence[RunSummary], settings: Sequence[str], variants: M
     random = random or {}
     cells = team_cells(runs, settings, list(variants))
     success: dict[tuple[str, str], list[float]] = {}
+    by_cell: dict[tuple[str, str], list[RunSummary]] = {}
     for summary in sorted(runs, key=lambda r: r.seed):
         success.setdefault((summary.setting, summary.label), []).append(summary.success_rate)
+        by_cell.setdefault((summary.setting, summary.label), []).append(summary)
     lines = []
     for setting in settings:
         reference = random.get(setting, {})
         with_success = reference.get("success_flag", True) is not False and "success_rate" in reference
         teams = list(dict.fromkeys(t for per_team in cells[setting].values() for t in per_team))
-        columns = [f"{t} return" for t in teams] + (["success"] if with_success else [])
+        columns = [f"{t} return" for t in teams] + (["success"] if with_success else []) + ["wall"]
         lines += [f"### {setting}", "",
                   "| variant | algorithm | runs | " + " | ".join(columns) + " |",
                   "|---|---|---|" + "---|" * len(columns)]
@@ -107,12 +109,14 @@ def teams_table(runs: Sequence[RunSummary], settings: Sequence[str], variants: M
                    *(_cell(per_team.get(t, [])) for t in teams)]
             if with_success:
                 row.append(_cell(success.get((setting, variant), [])))
+            row.append(median_wall(by_cell.get((setting, variant), [])))
             lines.append("| " + " | ".join(row) + " |")
         if "agent_returns" in reference:
             per_team = returns_by_team(reference["agent_returns"])
             row = ["random team", "random", "—", *(_cell([per_team[t]]) if t in per_team else "—" for t in teams)]
             if with_success:
                 row.append(_cell([reference["success_rate"]]))
+            row.append("—")
             lines.append("| " + " | ".join(row) + " |")
         lines.append("")
     return lines
