@@ -183,6 +183,11 @@ class BRTD3(BRTeam):
     :param teams: agent -> team name (§6.1; default: one team, the cooperative br-AC)
     :param opponents: ``"zero_sum"`` (default) or ``"general_sum"``: what an opponent's best response maximizes
     :param br_consensus: λ >= 0 of the shared best-response predictions (§6.2; default 0: off)
+    :param br_anchor: λ >= 0 of the anchored best response, or ``"bc"`` (default 0: the paper's;
+        ``docs/algorithms.md``, "Anchored best response")
+    :param br_leader_gradient: the actor's gradient through π_br's input (default True: the paper's)
+    :param br_target: ``"br"`` (default, Eq. 16) or ``"stored"``: where the task target's ``a_-i'`` comes from
+
     Other arguments: see :class:`~sb3_br.common.team.TeamAlgorithm` and SB3's ``TD3``.
     """
 
