@@ -150,8 +150,8 @@ def paired_section(runs: Sequence[RunSummary], reference: str, variants: Sequenc
         f"evaluation worlds): mean difference [{CONFIDENCE:.0%} paired-bootstrap interval over seeds, {reps} reps, "
         f"seed {seed}], and the seeds where the variant is ahead. '{NO_DIFFERENCE}': the interval contains 0, so "
         f"the two are not ranked. Final numbers: {final}; AUC: the area under the curve over every evaluation "
-        "point, divided by the run length. detectable: the smallest difference in final success (in return where "
-        f"the world reports no success) that these seeds detect with {POWER:.0%} power at α = "
+        "point, divided by the run length. detectable: the smallest difference in final success (in the first "
+        f"return where the world reports no success) that these seeds detect with {POWER:.0%} power at α = "
         f"{1 - CONFIDENCE:.2f}, from the observed spread of the paired differences.",
         "",
     ]
@@ -174,13 +174,13 @@ def paired_section(runs: Sequence[RunSummary], reference: str, variants: Sequenc
                 metric, digits = metrics[name]
                 diff = paired_difference(by_seed(var_runs, metric), by_seed(ref_runs, metric), reps, seed)
                 cells.append("—" if diff is None else diff.text(digits))
-                headline = "final return" if setting in no_success else "final success"
+                headline = "final success" if "final success" in names else names[0]
                 if name == headline and diff is not None and math.isfinite(diff.detectable):
                     detect = f"{diff.detectable:.{digits}f}"
                     detectables.append(diff.detectable)
             lines.append(f"| {titles.get(variant, variant)} | " + " | ".join(cells) + f" | {detect} |")
         if detectables:
-            unit = "team return" if setting in no_success else "final success"
+            unit = "final success" if "final success" in names else names[0]
             lines += ["", f"In {setting}, differences in {unit} smaller than about {np.median(detectables):.3g} "
                           "(the median detectable difference of the rows) go undetected with these seeds."]
         lines.append("")

@@ -483,11 +483,20 @@ def study_teams_report(study: Study, specs: list[RunSpec], records: dict[int, Re
 def paired_report(study: Study, records: Mapping[int, Record], no_success: Collection[str] = ()) -> str:
     """The report's paired section: every variant minus the study's reference, seed by seed
     (:func:`~sb3_br.zoo.paired.paired_section`)."""
-    from sb3_br.zoo.paired import paired_section
+    from sb3_br.zoo.paired import SUMMARY_METRICS, paired_section
 
     titles = {v.name: v.column.title for v in study.variants}
-    return paired_section([r.summary for r in records.values()], study.reference, [v.name for v in study.variants],
-                          [s.name for s in study.settings], no_success=sorted(no_success), titles=titles)
+    runs = [r.summary for r in records.values()]
+    metrics = None
+    if study.report == "teams":
+        # Competing teams: each team's own return (the mean over every agent would mix the two sides).
+        from sb3_br.zoo.team_report import team_returns
+
+        teams = list(dict.fromkeys(t for r in runs for t in team_returns(r)))
+        metrics = {"final success": SUMMARY_METRICS["final success"],
+                   **{f"{t} return": ((lambda s, t=t: team_returns(s).get(t)), 2) for t in teams}}
+    return paired_section(runs, study.reference, [v.name for v in study.variants], [s.name for s in study.settings],
+                          no_success=sorted(no_success), metrics=metrics, titles=titles)
 
 
 def diagnostics_table(study: Study, records: Mapping[int, Record]) -> str:
