@@ -1,7 +1,8 @@
 """What a new user hit (issue 24, item 9), one test each: a bare ``sb3-br train``, ``-optimize``'s
 ``br_consensus`` on 2 agents, stale ``.tmp`` files of killed checkpoints, a plot of one evaluation,
 errors of ``-params``/``--env-kwargs`` blamed on the file, the device of ``load(device="cuda")``
-without CUDA, ``save_replay_buffer("rb")``'s suffix and the team's line printed twice."""
+without CUDA, ``save_replay_buffer("rb")``'s suffix, the team's line printed twice and a
+``learners="process"`` worker that dies at start."""
 
 from __future__ import annotations
 
@@ -138,3 +139,25 @@ def test_train_prints_the_team_once(tmp_path: pathlib.Path, capsys: pytest.Captu
                                 *TINY_RUN, "--verbose", "1", "--log-interval", "0"], capsys)
     assert code == 0, err
     assert out.count("BRTD3: 2 agents on 1 world(s), device cpu") == 1, out
+
+
+def test_a_worker_that_dies_at_start_reports_its_own_error(tmp_path: pathlib.Path) -> None:
+    script = tmp_path / "train.py"
+    script.write_text(
+        "import envs\n"
+        "from sb3_br import ITD3\n"
+        "if __name__ == '__mp_main__':  # the worker's fresh interpreter imports this script: let it fail there\n"
+        "    raise ImportError('this worker cannot import its main module')\n"
+        "env = envs.cooperative_collection_v0.parallel_env(n_agents=2, max_cycles=5)\n"
+        "ITD3('MlpPolicy', env, learners='process', learning_starts=5, batch_size=4)\n"
+    )
+    from zoo_helpers import cli_env
+
+    proc = subprocess.run([sys.executable, str(script)], cwd=tmp_path, env=cli_env(), capture_output=True, text=True,
+                          timeout=300)
+    assert proc.returncode == 1
+    last = proc.stderr.strip().splitlines()[-1]
+    assert last.startswith("RuntimeError: The learner of agent 'agent_0' (worker process ")
+    assert ("died (exit status 1) while the team waited for start(); its last error: ImportError: this worker "
+            "cannot import its main module; the agent's learner and buffer are lost.") in last
+    assert "Traceback" in proc.stderr.split("RuntimeError: The learner")[0]  # the worker's own output still shows

@@ -47,6 +47,7 @@ from stable_baselines3.common.save_util import load_from_zip_file, recursive_set
 from sb3_br.common.agent_view import store_row
 from sb3_br.common.layout import AgentLayout
 from sb3_br.common.learner_server import Row, Spaces, pack_rows, serve
+from sb3_br.common.worker_stderr import StderrTail
 
 LEARNER_MODES = ("local", "process", "ray")
 # Seconds between two looks at a worker that has not answered yet (is it still alive?).
@@ -335,7 +336,11 @@ class ProcessHandle(RemoteHandle):
         use_prctl = threading.current_thread() is threading.main_thread()
         self._process = context.Process(target=serve, args=(child, os.getpid(), use_prctl), daemon=True,
                                         name=f"sb3-br-learner-{agent}")
-        self._process.start()
+        # Its stderr goes on to ours through a pipe whose last lines are kept: a worker that dies at
+        # start (an import failing in the fresh interpreter) is then reported with its own error.
+        self._stderr = StderrTail() if os.name == "posix" else None
+        with self._stderr.as_stderr() if self._stderr is not None else contextlib.nullcontext():
+            self._process.start()
         child.close()
         self.pid: int = self._process.pid  # type: ignore[assignment]
         self.where = f"worker process {self.pid}"
@@ -347,8 +352,10 @@ class ProcessHandle(RemoteHandle):
         how = (f"killed by signal {signal.Signals(-code).name}" if code is not None and code < 0
                else f"exit status {code}")
         self._lost = f"died ({how}) while the team waited for {method}()"
-        return RuntimeError(f"The learner of agent {self.agent!r} ({self.where}) {self._lost}; the agent's learner "
-                            "and buffer are lost.")
+        last = self._stderr.last_error() if self._stderr is not None else None
+        said = f"; its last error: {last}" if last else ""
+        return RuntimeError(f"The learner of agent {self.agent!r} ({self.where}) {self._lost}{said}; the agent's "
+                            "learner and buffer are lost.")
 
     def _send(self, method: str, args: tuple[Any, ...]) -> None:
         data = pickle.dumps((method, args), protocol=pickle.HIGHEST_PROTOCOL)
