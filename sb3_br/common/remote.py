@@ -352,7 +352,8 @@ class ProcessHandle(RemoteHandle):
         how = (f"killed by signal {signal.Signals(-code).name}" if code is not None and code < 0
                else f"exit status {code}")
         self._lost = f"died ({how}) while the team waited for {method}()"
-        last = self._stderr.last_error() if self._stderr is not None else None
+        # A worker that exited with an error wrote it last; one killed by a signal wrote nothing that explains it.
+        last = self._stderr.last_error() if self._stderr is not None and code is not None and code > 0 else None
         said = f"; its last error: {last}" if last else ""
         return RuntimeError(f"The learner of agent {self.agent!r} ({self.where}) {self._lost}{said}; the agent's "
                             "learner and buffer are lost.")
