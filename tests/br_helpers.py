@@ -113,3 +113,18 @@ class ConstantTwins(th.nn.Module):
     def forward(self, obs: th.Tensor, action: th.Tensor) -> tuple[th.Tensor, ...]:
         self.seen.append(action.clone())
         return tuple(th.full((obs.shape[0], 1), v) for v in self.values)
+
+
+def capture_actor_gradient(learner: Any) -> list[dict[str, Any]]:
+    """Record, at every actor optimizer step, the actor's gradient and the networks it was taken
+    with (critics after their step, the best response before its own)."""
+    records: list[dict] = []
+    step = learner.actor.optimizer.step
+
+    def recording_step(*args, **kwargs):
+        records.append({"grads": [p.grad.clone() for p in learner.actor.parameters()],
+                        "policy": copy.deepcopy(learner.policy)})
+        return step(*args, **kwargs)
+
+    learner.actor.optimizer.step = recording_step
+    return records

@@ -8,7 +8,17 @@ import copy
 import numpy as np
 import pytest
 import torch as th
-from br_helpers import ACTION_DIMS, BATCH, OBS_DIM, assert_equal_parameters, feed, fixed_batch, make_learner, train_on
+from br_helpers import (
+    ACTION_DIMS,
+    BATCH,
+    OBS_DIM,
+    assert_equal_parameters,
+    capture_actor_gradient,
+    feed,
+    fixed_batch,
+    make_learner,
+    train_on,
+)
 from team_helpers import TINY, make_env
 
 from sb3_br import BRSAC, BRTD3
@@ -84,26 +94,13 @@ def test_defaults_are_the_papers_update_bit_for_bit(cls):
     assert_equal_parameters(default.policy, explicit.policy)
 
 
-def _capture_actor(learner):
-    records = []
-    step = learner.actor.optimizer.step
-
-    def recording_step(*args, **kwargs):
-        records.append({"grads": [p.grad.clone() for p in learner.actor.parameters()],
-                        "policy": copy.deepcopy(learner.policy)})
-        return step(*args, **kwargs)
-
-    learner.actor.optimizer.step = recording_step
-    return records
-
-
 def test_a_detached_leader_input_gives_no_gradient_through_the_best_response():
     """br_leader_gradient=False: the actor's gradient is that of -(Q_int,1(s, (ã, π_br(s, sg(ã))))
     - Q_nat,1(s, ã)), and differs from the paper's, where the gradient also runs through π_br's input."""
     grads = {}
     for leader in (True, False):
         learner = make_learner(BRTD3Learner, policy_delay=1, br_leader_gradient=leader)
-        records = _capture_actor(learner)
+        records = capture_actor_gradient(learner)
         data = fixed_batch()
         train_on(learner, [copy.deepcopy(data)])
         at = records[0]["policy"]

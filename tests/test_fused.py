@@ -12,6 +12,7 @@ import copy
 import numpy as np
 import pytest
 import torch as th
+from br_helpers import capture_actor_gradient
 from gymnasium import spaces
 from stable_baselines3.common.logger import configure
 from stable_baselines3.common.policies import ContinuousCritic
@@ -227,21 +228,6 @@ def test_loss_log_means_match_sb3s_item_means():
 
 
 # --------------------------------------------------------------------------- ablations
-def capture_actor_gradient(learner) -> list[dict]:
-    """Record, at every actor optimizer step, the actor's gradient and the networks it was taken
-    with (critics after their step, the best response before its own)."""
-    records: list[dict] = []
-    step = learner.actor.optimizer.step
-
-    def recording_step(*args, **kwargs):
-        records.append({"grads": [p.grad.clone() for p in learner.actor.parameters()],
-                        "policy": copy.deepcopy(learner.policy)})
-        return step(*args, **kwargs)
-
-    learner.actor.optimizer.step = recording_step
-    return records
-
-
 @pytest.mark.parametrize("fused", [True, False])
 def test_without_native_critic_the_actor_maximizes_q_int_alone(fused):
     learner = make_learner(BRTD3Learner, fused, use_native_critic=False, policy_delay=1)
