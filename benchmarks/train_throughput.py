@@ -3,8 +3,11 @@
 Prints, in one run (medians of a few repeats, interleaved so that load from other processes hits
 every variant alike):
 
-* joint steps/s of the team runner (br-TD3, 3 agents, collection only) with 1 and 64 worlds,
-  beside SB3 TD3 collecting on a single-agent env of the same sizes (obs 14, action 2);
+* joint steps/s of the team runner (br-TD3, 3 agents, collection only) on one external PettingZoo
+  env of the same sizes and dynamics as SB3's (the team's own cost on one world), on 1 and 64
+  batched particle worlds, and on mpe2's ``simple_tag_v3`` (4 agents whose observations differ in
+  size: one world), beside SB3 TD3 collecting on a single-agent env of the same sizes (obs 14,
+  action 2);
 * gradient steps/s of one agent at batch 1,024, (64, 64) networks: SB3 TD3, br-TD3 fused (the
   default) and ``fused=False`` (SB3's separate networks), SB3 SAC, br-SAC fused and separate,
   MADDPG fused and separate, each with its ratio to SB3 TD3 and to its own SB3 base;
@@ -23,10 +26,12 @@ import argparse
 import statistics
 import time
 from collections.abc import Callable
+from typing import Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
 import torch as th
+from pettingzoo import ParallelEnv
 from stable_baselines3 import SAC, TD3
 from stable_baselines3.common.noise import NormalActionNoise
 
@@ -34,6 +39,7 @@ import envs
 from sb3_br import BRSAC, BRTD3, MADDPG
 from sb3_br.common.evaluation import evaluate_team
 from sb3_br.common.measured import add_record_option, record_stdout
+from sb3_br.common.vec_env import as_team_env
 
 OBS_DIM, ACT_DIM, N_AGENTS, BATCH = 14, 2, 3, 1024
 PROTOCOL = {"joint_steps": 1_000_000, "grad_steps_per_agent": 5_000, "eval_episodes": 500}
@@ -56,6 +62,50 @@ class SameSizeEnv(gym.Env):
         return np.full(OBS_DIM, 0.01 * self.t, np.float32), -1.0, False, self.t >= 200, {}
 
 
+class SameSizeParallelEnv(ParallelEnv):
+    """A PettingZoo ParallelEnv of ``N_AGENTS`` agents with :class:`SameSizeEnv`'s sizes and dynamics:
+    what the team runner's own cost on one external world is measured on (one world, as every
+    external env whose observations differ in size gets)."""
+
+    metadata: ClassVar[dict[str, str]] = {"name": "same_size_v0"}
+
+    def __init__(self) -> None:
+        self.possible_agents = [f"agent_{i}" for i in range(N_AGENTS)]
+        self.agents = list(self.possible_agents)
+        self._obs_space = gym.spaces.Box(-np.inf, np.inf, (OBS_DIM,), np.float32)
+        self._act_space = gym.spaces.Box(-1.0, 1.0, (ACT_DIM,), np.float32)
+
+    def observation_space(self, agent: str) -> gym.spaces.Box:
+        return self._obs_space
+
+    def action_space(self, agent: str) -> gym.spaces.Box:
+        return self._act_space
+
+    def reset(self, seed: int | None = None, options: dict | None = None) -> tuple[dict, dict]:
+        self.agents, self.t = list(self.possible_agents), 0
+        return {a: np.zeros(OBS_DIM, np.float32) for a in self.agents}, {a: {} for a in self.agents}
+
+    def step(self, actions: dict) -> tuple[dict, dict, dict, dict, dict]:
+        self.t += 1
+        done = self.t >= 200
+        obs = {a: np.full(OBS_DIM, 0.01 * self.t, np.float32) for a in self.agents}
+        out = (obs, {a: -1.0 for a in self.agents}, {a: False for a in self.agents},
+               {a: done for a in self.agents}, {a: {} for a in self.agents})
+        if done:
+            self.agents = []
+        return out
+
+
+def mpe2_simple_tag() -> ParallelEnv | None:
+    """mpe2's ``simple_tag_v3`` (3 adversaries, observations of 16, one good agent, of 14: one world), or
+    ``None`` without mpe2."""
+    try:
+        from mpe2 import simple_tag_v3
+    except ImportError:
+        return None
+    return simple_tag_v3.parallel_env(continuous_actions=True, max_cycles=100)
+
+
 def median_rate(fn: Callable[[], int], repeats: int) -> float:
     """Median of units/s over ``repeats`` calls of ``fn`` (which returns the units it did)."""
     rates = []
@@ -66,10 +116,12 @@ def median_rate(fn: Callable[[], int], repeats: int) -> float:
     return statistics.median(rates)
 
 
-def team_collection_rate(n_envs: int, steps: int, repeats: int, noise: bool = False) -> float:
-    """Joint steps/s (world-steps) of a br-TD3 team acting with its policies, no training."""
-    venv = envs.make_vec("CooperativeCollection-v0", n_envs, n_agents=N_AGENTS)
-    action_noise = NormalActionNoise(np.zeros(ACT_DIM), 0.1 * np.ones(ACT_DIM)) if noise else None
+def team_collection(n_envs: int, steps: int, noise: bool = False, env: Any = None) -> Callable[[], int]:
+    """``steps`` joint steps (x ``n_envs`` world-steps) of a br-TD3 team acting with its policies, no
+    training, on ``env`` (default: ``n_envs`` batched particle worlds)."""
+    venv = as_team_env(envs.make_vec("CooperativeCollection-v0", n_envs, n_agents=N_AGENTS) if env is None else env)
+    (dim,) = {int(np.prod(space.shape)) for space in venv.action_spaces.values()}  # one size: one noise process
+    action_noise = NormalActionNoise(np.zeros(dim), 0.1 * np.ones(dim)) if noise else None
     model = BRTD3("MlpPolicy", venv, seed=0, learning_starts=0, train_freq=10**9, buffer_size=200_000,
                   action_noise=action_noise)
 
@@ -77,11 +129,11 @@ def team_collection_rate(n_envs: int, steps: int, repeats: int, noise: bool = Fa
         model.learn(steps * n_envs, log_interval=None)
         return steps * n_envs
 
-    return median_rate(run, repeats)
+    return run
 
 
-def sb3_collection_rate(steps: int, repeats: int) -> float:
-    """Env steps/s of SB3 TD3 collecting on one single-agent env (its own loop), no training."""
+def sb3_collection(steps: int) -> Callable[[], int]:
+    """``steps`` env steps of SB3 TD3 collecting on one single-agent env (its own loop), no training."""
     # train_freq=steps with 0 gradient steps: SB3 collects exactly `steps` per learn() call, trains nothing.
     model = TD3("MlpPolicy", SameSizeEnv(), seed=0, learning_starts=0, train_freq=steps, gradient_steps=0,
                 buffer_size=200_000, policy_kwargs={"net_arch": [64, 64]})
@@ -90,7 +142,7 @@ def sb3_collection_rate(steps: int, repeats: int) -> float:
         model.learn(steps, log_interval=None)
         return steps
 
-    return median_rate(run, repeats)
+    return run
 
 
 def interleaved_rates(fns: dict[str, Callable[[], int]], repeats: int) -> dict[str, float]:
@@ -152,16 +204,24 @@ def main() -> None:
         r = args.repeats
 
         print(f"torch {th.__version__}, {th.get_num_threads()} thread(s); medians of {r} repeats\n")
-        collect = {
-            "SB3 TD3, 1 single-agent env (baseline)": sb3_collection_rate(1_000, r),
-            "team runner br-TD3, 3 agents, n_envs=1": team_collection_rate(1, 1_000, r),
-            "  the same with Gaussian action noise": team_collection_rate(1, 1_000, r, noise=True),
-            "team runner br-TD3, 3 agents, n_envs=64": team_collection_rate(64, 100, r),
+        runs = {
+            "SB3 TD3, 1 single-agent env (baseline)": sb3_collection(1_000),
+            "team br-TD3, 1 PettingZoo env, same sizes": team_collection(1, 1_000, noise=True, env=SameSizeParallelEnv()),
+            "team runner br-TD3, 3 agents, n_envs=1": team_collection(1, 1_000),
+            "  the same with Gaussian action noise": team_collection(1, 1_000, noise=True),
+            "team runner br-TD3, 3 agents, n_envs=64": team_collection(64, 100),
         }
+        tag = mpe2_simple_tag()
+        if tag is not None:
+            runs["team br-TD3, mpe2 simple_tag_v3 (N=4)"] = team_collection(1, 1_000, noise=True, env=tag)
+        collect = interleaved_rates(runs, r)  # every variant in turn, each repeat: the load hits all alike
         base = next(iter(collect.values()))
         print(f"{'collection (acting + env + storing)':<46}{'joint steps/s':>14}{'x SB3':>8}")
         for name, rate in collect.items():
             print(f"{name:<46}{rate:>14,.0f}{rate / base:>8.2f}")
+        if tag is None:
+            print("mpe2 is not installed: its row is skipped (pip install mpe2)")
+        print("(one world, 3 agents per joint step; target of issue 26: the PettingZoo row >= 0.8x SB3 TD3's)")
 
         # name -> (the SB3 learner it is compared with, one timed unit of its gradient steps)
         variants: dict[str, tuple[str, Callable[[], int]]] = {

@@ -103,8 +103,13 @@ def add_transition(
     """Add one batch to an SB3 buffer, a time-limit cut marked as a timeout, not a terminal state.
 
     SB3 bootstraps through time limits only when ``info["TimeLimit.truncated"]`` is set, so the
-    team's truncation flags are handed over that way.
+    team's truncation flags are handed over that way; a buffer with ``add_row``
+    (:class:`~sb3_br.common.br.buffers.JointReplayBuffer`) takes them as they are, with the same cells.
     """
+    add_row = getattr(buffer, "add_row", None)
+    if add_row is not None:
+        add_row(obs, next_obs, action, reward, np.asarray(terminated, dtype=bool), np.asarray(truncated, dtype=bool))
+        return
     infos = [{"TimeLimit.truncated": bool(t)} for t in truncated]
     buffer.add(obs, next_obs, action, reward, terminated | truncated, infos)
 

@@ -49,6 +49,11 @@ class SingleParallelBatch:
         self.possible_agents = list(env.possible_agents)
         self.num_envs = 1
         self.metadata = getattr(env, "metadata", {})
+        # What an agent out of the episode observes, made once (the team masks it out); read-only, as
+        # every step hands out views of it.
+        self._zeros = {a: np.zeros(env.observation_space(a).shape, dtype=np.float32) for a in self.possible_agents}
+        for zeros in self._zeros.values():
+            zeros.setflags(write=False)
 
     def observation_space(self, agent: str) -> spaces.Space:
         return self.env.observation_space(agent)
@@ -75,17 +80,19 @@ class SingleParallelBatch:
         if unflagged:
             raise ValueError(f"Agents {unflagged} left env.agents without a termination or truncation flag.")
         # An agent out of the episode: zero observation and reward, no flags (the team masks it out).
-        zeros = {a: np.zeros(self.observation_space(a).shape, dtype=np.float32) for a in self.possible_agents}
+        zeros = self._zeros
         next_obs = self._batch({a: obs.get(a, zeros[a]) for a in self.possible_agents})
         infos: dict[str, dict] = {}
+        rewards, terms, truncs = {}, {}, {}
         for a in self.possible_agents:
-            infos[a] = {k: np.asarray([v]) for k, v in info.get(a, {}).items() if np.isscalar(v)}
+            own = info.get(a)
+            infos[a] = {k: np.asarray([v]) for k, v in own.items() if np.isscalar(v)} if own else {}
             infos[a]["terminal_observation"] = next_obs[a]
+            rewards[a] = np.asarray([rew.get(a, 0.0)], dtype=np.float32)
+            terms[a] = np.asarray([bool(term.get(a, False))])
+            truncs[a] = np.asarray([bool(trunc.get(a, False))])
         if all(done.values()):  # the last agents are done: the world's episode ends
             next_obs, _ = self.reset()
-        rewards = {a: np.asarray([rew.get(a, 0.0)], dtype=np.float32) for a in self.possible_agents}
-        terms = {a: np.asarray([bool(term.get(a, False))]) for a in self.possible_agents}
-        truncs = {a: np.asarray([bool(trunc.get(a, False))]) for a in self.possible_agents}
         return next_obs, rewards, terms, truncs, infos
 
     def close(self) -> None:

@@ -40,6 +40,8 @@ class RunningEpisodes:
         self.agent_lengths += step.active
         self.lengths += 1
         done = np.flatnonzero(step.dones)
+        if done.size == 0:  # most steps: nothing to reset
+            return done, []
         infos = [
             {"r": float(self.returns[b].mean()), "l": int(self.lengths[b]), "success": bool(step.success[b]),
              "r_agents": self.returns[b].copy(), "l_agents": self.agent_lengths[b].copy()}

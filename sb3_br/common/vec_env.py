@@ -169,6 +169,10 @@ class MultiAgentVecEnv:
         self.action_dims = [int(np.prod(self.action_spaces[a].shape)) for a in self.agents]
         self._low = {a: s.low.astype(np.float32) for a, s in self.env_action_spaces.items()}
         self._half_range = {a: ((s.high - s.low) / 2.0).astype(np.float32) for a, s in self.env_action_spaces.items()}
+        # The same bounds laid out like the joint action, for the step's one scaling of every agent at once.
+        self._joint_low = np.concatenate([self._low[a].reshape(-1) for a in self.agents])
+        self._joint_half_range = np.concatenate([self._half_range[a].reshape(-1) for a in self.agents])
+        self._slices = dict(zip(self.agents, _column_slices(self.action_dims)))
         self._active = np.ones((self.num_envs, self.n_agents), dtype=bool)
 
     @property
@@ -241,17 +245,46 @@ class MultiAgentVecEnv:
             checked[agent] = np.clip(act, -1.0, 1.0)
         return checked
 
+    def _joint_action(self, actions: Any) -> np.ndarray | None:
+        """The actions as one fresh (B, sum_j d_j) float32 array clipped to [-1, 1], when they are what the
+        team's acting gives (a dict of float32 arrays of the right shapes, finite and within the box's
+        tolerance); ``None`` for anything else, which :meth:`_check_actions` checks (and names) one by one.
+        The numbers are those of :meth:`_check_actions`: the same values, clipped the same way."""
+        if not isinstance(actions, Mapping) or len(actions) != self.n_agents:
+            return None
+        parts = []
+        for a in self.agents:
+            act = actions.get(a)
+            if (not isinstance(act, np.ndarray) or act.dtype != np.float32
+                    or act.shape != (self.num_envs, *self.action_spaces[a].shape)):
+                return None
+            parts.append(act.reshape(self.num_envs, -1))
+        joint = np.concatenate(parts, axis=1)
+        if not np.isfinite(joint).all() or np.abs(joint).max(initial=0.0) > 1.0 + _ACTION_TOLERANCE:
+            return None
+        return np.clip(joint, -1.0, 1.0, out=joint)
+
     def step(self, actions: dict[str, np.ndarray]) -> TeamStep:
         """Step every world with normalized actions (agent -> (B, d) in [-1, 1]).
 
         An agent out of its world's episode (:attr:`active` False) is not stepped: its action is
         replaced by zeros, in the joint action too.
         """
-        actions = self._check_actions(actions)
         active = self._active
-        for i, a in enumerate(self.agents):
-            actions[a][~active[:, i]] = 0.0
-        env_actions = {a: self.unscale_action(a, actions[a]) for a in self.agents}
+        everyone = bool(active.all())
+        joint = self._joint_action(actions)
+        if joint is None:  # anything but the team's own (B, d) float32 arrays in the box: checked one by one
+            actions = self._check_actions(actions)
+            for i, a in enumerate(self.agents):
+                actions[a][~active[:, i]] = 0.0
+            joint = np.concatenate([actions[a].reshape(self.num_envs, -1) for a in self.agents], axis=1)
+        elif not everyone:
+            for i, a in enumerate(self.agents):
+                joint[~active[:, i], self._slices[a]] = 0.0
+        # Each agent's scaling (unscale_action), done once for the joint action: the same float32 operations.
+        env_joint = self._joint_low + (joint + 1.0) * self._joint_half_range
+        env_actions = {a: env_joint[:, self._slices[a]].reshape(self.num_envs, *self.action_spaces[a].shape)
+                       for a in self.agents}
         obs, rewards, terms, truncs, infos = self.source.step(env_actions)
         # Each agent's own flags, only where it acted; a time limit on a terminal step is a termination.
         term = np.stack([np.asarray(terms[a], dtype=bool).reshape(-1) for a in self.agents], axis=1) & active
@@ -262,17 +295,20 @@ class MultiAgentVecEnv:
         terminated = world_done & term.any(axis=1)
         truncated = world_done & ~terminated
         self._active = remaining | world_done[:, None]
+        everyone_next = bool(self._active.all())
         observations, next_observations, joint_reward = {}, {}, []
         for i, a in enumerate(self.agents):
             o = np.asarray(obs[a], dtype=np.float32)
             nxt = np.asarray(infos.get(a, {}).get("terminal_observation", o), dtype=np.float32)
-            observations[a], next_observations[a] = _zero_where_out(o, self._active[:, i]), _zero_where_out(nxt, active[:, i])
-            joint_reward.append(np.where(active[:, i], np.asarray(rewards[a], dtype=np.float32).reshape(-1), 0.0))
+            observations[a] = o if everyone_next else _zero_where_out(o, self._active[:, i])
+            next_observations[a] = nxt if everyone else _zero_where_out(nxt, active[:, i])
+            reward = np.asarray(rewards[a], dtype=np.float32).reshape(-1)
+            joint_reward.append(reward if everyone else np.where(active[:, i], reward, 0.0))
         return TeamStep(
             observations=observations,
             next_observations=next_observations,
-            joint_action=np.concatenate([actions[a].reshape(self.num_envs, -1) for a in self.agents], axis=1),
-            joint_reward=np.stack(joint_reward, axis=1).astype(np.float32),
+            joint_action=joint,
+            joint_reward=np.stack(joint_reward, axis=1).astype(np.float32, copy=False),
             terminated=terminated,
             truncated=truncated,
             success=self._success(infos),
@@ -300,6 +336,12 @@ class MultiAgentVecEnv:
         """Close the source env."""
         if hasattr(self.source, "close"):
             self.source.close()
+
+
+def _column_slices(dims: list[int]) -> list[slice]:
+    """Each agent's columns of the joint action, agent order."""
+    ends = np.cumsum(dims).tolist()
+    return [slice(end - d, end) for d, end in zip(dims, ends)]
 
 
 def _zero_where_out(batch: np.ndarray, keep: np.ndarray) -> np.ndarray:

@@ -62,6 +62,24 @@ class JointReplayBuffer(ReplayBuffer):
         reward = np.asarray(reward, dtype=np.float32).reshape(self.n_envs, self.layout.n_agents)
         super().add(obs, next_obs, action, reward, done, infos)
 
+    def add_row(self, obs: np.ndarray, next_obs: np.ndarray, action: np.ndarray, reward: np.ndarray,
+                terminated: np.ndarray, truncated: np.ndarray) -> None:
+        """:meth:`add` of one row with the team's flags (``truncated``: SB3's ``TimeLimit.truncated``),
+        without building an info dict per world: the same values in the same cells as SB3's ``add``
+        (each slot's assignment copies, as its ``np.array`` copies did)."""
+        pos = self.pos
+        self.observations[pos] = obs
+        self.next_observations[pos] = next_obs
+        self.actions[pos] = np.asarray(action).reshape(self.n_envs, self.action_dim)
+        self.rewards[pos] = np.asarray(reward, dtype=np.float32).reshape(self.n_envs, self.layout.n_agents)
+        self.dones[pos] = terminated | truncated
+        if self.handle_timeout_termination:
+            self.timeouts[pos] = truncated
+        self.pos = pos + 1
+        if self.pos == self.buffer_size:
+            self.full = True
+            self.pos = 0
+
     def sample_indexed(
         self, batch_size: int, env: VecNormalize | None = None
     ) -> tuple[ReplayBufferSamples, tuple[np.ndarray, np.ndarray]]:

@@ -1,0 +1,159 @@
+"""The team's exploration actions for one joint step, every agent at once, with SB3's numbers.
+
+:func:`~sb3_br.common.agent_view.sample_action` asks each agent's SB3 policy through its
+``nn.Module`` tree: about ten module calls, a tensor conversion and a random-stream swap per agent
+and step. On one world that Python overhead is most of a joint step (the forward itself is a few
+microseconds). :class:`TeamActing` does the same for every agent whose actor is SB3's deterministic
+``Actor`` (TD3's: a flattened observation through ``Linear``/activation layers; br-TD3, MADDPG,
+ITD3): it reads each actor's layers once into a plan, converts the step's observations once (one
+preallocated array per observation size, shared with torch), runs each plan with the very
+functions the modules call (``F.linear``, ``th.relu`` as ``F.relu`` does, ``th.tanh``), and converts the outputs once.
+
+The numbers are SB3's bit for bit: the same kernels on the same inputs (a batched matmul over the
+agents would not be -- at one world its float sums run in another order), no draw from torch (a
+deterministic actor draws nothing, so its stream is not swapped), and the warm-up and the action
+noise from each agent's own numpy stream as before. Every other agent (SAC's stochastic actors,
+gSDE, a policy of the user's own) acts through ``sample_action`` unchanged.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping, Sequence
+
+import numpy as np
+import torch as th
+from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
+from stable_baselines3.common.torch_layers import FlattenExtractor
+from stable_baselines3.td3.policies import Actor, TD3Policy
+from torch import nn
+from torch.nn import functional as F
+
+from sb3_br.common.agent_view import sample_action
+from sb3_br.common.noise import draw_noise
+
+Layer = Callable[[th.Tensor], th.Tensor]
+# What each elementwise module's forward calls (nn.ReLU.forward is F.relu(x, inplace=False)).
+_ACTIVATIONS: dict[type[nn.Module], Layer] = {nn.ReLU: th.relu, nn.Tanh: th.tanh, nn.Identity: lambda x: x}
+
+
+def _linear(layer: nn.Linear) -> Layer:
+    # The parameters are read at each call: one replaced as a whole (not in place) is still seen.
+    params = layer._parameters
+    return lambda x: F.linear(x, params["weight"], params["bias"])
+
+
+def actor_plan(learner: OffPolicyAlgorithm) -> list[Layer] | None:
+    """The layers of ``learner``'s actor as plain functions, or ``None`` where its actions are not
+    SB3's deterministic MLP actor's (another ``_predict``, another extractor or layer, gSDE, a device
+    other than the CPU: the team then asks the policy itself).
+
+    The functions hold the layers and read their parameters at each call; a policy or actor replaced
+    as a whole is noticed by :class:`TeamActing`, which builds the plan again.
+    """
+    policy = getattr(learner, "policy", None)
+    actor = getattr(policy, "actor", None)
+    if (not isinstance(policy, TD3Policy) or type(policy)._predict is not TD3Policy._predict
+            or type(actor) is not Actor or getattr(learner, "use_sde", False)):
+        return None
+    extractor = actor.features_extractor
+    if type(extractor) is not FlattenExtractor or len(actor.observation_space.shape) != 1:
+        return None
+    if any(p.device.type != "cpu" for p in actor.parameters()) or type(actor.mu) is not nn.Sequential:
+        return None
+    plan: list[Layer] = []
+    for layer in actor.mu:
+        if type(layer) is nn.Linear:
+            plan.append(_linear(layer))
+        elif type(layer) in _ACTIVATIONS and not getattr(layer, "inplace", False):
+            plan.append(_ACTIVATIONS[type(layer)])
+        else:
+            return None
+    return plan
+
+
+class TeamActing:
+    """Exploration actions of every agent for one joint step (what ``learn()`` steps the worlds with).
+
+    :param agent_names: the team's agents, agent order
+    :param n_envs: worlds B
+    """
+
+    def __init__(self, agent_names: Sequence[str], n_envs: int) -> None:
+        self.agent_names = list(agent_names)
+        self.n_envs = n_envs
+        self._plans: dict[str, tuple[object, object, list[Layer] | None]] = {}
+        # observation width -> (a (k, B, width) array torch shares, its k rows as tensors, the agents of the rows)
+        self._inputs: dict[int, tuple[np.ndarray, list[th.Tensor], list[str]]] = {}
+
+    def _plan(self, name: str, learner: OffPolicyAlgorithm) -> list[Layer] | None:
+        """The agent's plan, built again when its policy or actor is a new object (load, set_parameters
+        of a whole policy)."""
+        policy = learner.policy
+        actor = getattr(policy, "actor", None)
+        cached = self._plans.get(name)
+        if cached is None or cached[0] is not policy or cached[1] is not actor:
+            cached = (policy, actor, actor_plan(learner))
+            self._plans[name] = cached
+        return cached[2]
+
+    def _input(self, width: int, names: list[str]) -> tuple[np.ndarray, list[th.Tensor]]:
+        """The preallocated input of the agents ``names`` (observations of ``width``): an array and, sharing
+        its memory, one tensor per agent (made once: torch's indexing costs more than the copy)."""
+        cached = self._inputs.get(width)
+        if cached is None or cached[2] != names:
+            array = np.zeros((len(names), self.n_envs, width), dtype=np.float32)
+            tensor = th.from_numpy(array)
+            cached = (array, [tensor[k] for k in range(len(names))], list(names))
+            self._inputs[width] = cached
+        return cached[0], cached[1]
+
+    def actions(self, learners: Mapping[str, OffPolicyAlgorithm], obs: Mapping[str, np.ndarray],
+                active: np.ndarray) -> dict[str, np.ndarray]:
+        """Agent -> (B, d) normalized action, the numbers :func:`sample_action` gives each agent.
+
+        :param obs: agent -> (B, obs_dim) float32 observation
+        :param active: (B, N) the agents in their world's episode
+        """
+        everyone = bool(active.all())
+        fast: dict[int, list[tuple[str, list[Layer]]]] = {}  # observation width -> agents with a plan
+        for i, name in enumerate(self.agent_names):
+            learner = learners[name]
+            if learner.num_timesteps < learner.learning_starts or not (everyone or active[:, i].any()):
+                continue
+            plan = self._plan(name, learner)
+            o = obs[name]
+            if plan is not None and o.dtype == np.float32 and o.ndim == 2 and o.shape[0] == self.n_envs:
+                fast.setdefault(o.shape[1], []).append((name, plan))
+        outputs: list[th.Tensor] = []
+        order: list[str] = []
+        if fast:
+            with th.no_grad():
+                for width, group in fast.items():
+                    names = [name for name, _ in group]
+                    array, inputs = self._input(width, names)
+                    for k, name in enumerate(names):  # the one copy of the step's observations torch reads
+                        array[k] = obs[name]
+                    for h, (name, plan) in zip(inputs, group):
+                        for layer in plan:
+                            h = layer(h)
+                        outputs.append(h)
+                        order.append(name)
+            joint = th.cat(outputs, dim=1).numpy() if len(outputs) > 1 else outputs[0].numpy()  # one conversion back
+        acted: dict[str, np.ndarray] = {}
+        column = 0
+        for name, out in zip(order, outputs):
+            dim = out.shape[1]
+            acted[name] = joint[:, column : column + dim]
+            column += dim
+        actions: dict[str, np.ndarray] = {}
+        for i, name in enumerate(self.agent_names):
+            learner = learners[name]
+            action = acted.get(name)
+            if action is None:
+                actions[name] = sample_action(learner, obs[name], active[:, i])
+            elif learner.action_noise is not None:
+                noise = draw_noise(learner.action_noise, learner.team_rng)  # type: ignore[attr-defined]
+                actions[name] = np.clip(action + noise, -1.0, 1.0)
+            else:
+                actions[name] = action.copy()  # the step's own array, as sample_action's
+        return actions

@@ -1,0 +1,116 @@
+"""The team's one-step acting path (sb3_br/common/acting.py) and the lean storing and stepping beside it
+give SB3's numbers bit for bit: the same actions and random streams as ``sample_action``, the same
+buffer cells as SB3's ``ReplayBuffer.add``, the same step as the checked path of ``MultiAgentVecEnv``."""
+
+from __future__ import annotations
+
+import copy
+
+import numpy as np
+import pytest
+import torch as th
+from stable_baselines3.common.noise import NormalActionNoise
+
+import envs
+from sb3_br.algos import get_algo
+from sb3_br.common.acting import TeamActing, actor_plan
+from sb3_br.common.agent_view import sample_action
+from sb3_br.common.br.buffers import JointReplayBuffer
+from sb3_br.common.vec_env import MultiAgentVecEnv
+
+
+def _team(algo: str, n_envs: int, noise: bool) -> object:
+    kwargs = {"action_noise": NormalActionNoise(np.zeros(2), 0.1 * np.ones(2))} if noise else {}
+    env = envs.make_vec("CooperativeCollection-v0", n_envs, n_agents=3)
+    team = get_algo(algo)("MlpPolicy", env, seed=3, learning_starts=0, buffer_size=500,
+                          policy_kwargs={"net_arch": [16, 16]}, **kwargs)
+    team.learn(2 * n_envs)  # noise per world, policies in eval mode, counters past learning_starts
+    return team
+
+
+@pytest.mark.parametrize("algo", ["br_td3", "maddpg", "itd3", "br_sac"])
+@pytest.mark.parametrize("n_envs,noise", [(1, True), (4, True), (3, False)])
+def test_team_acting_gives_sample_action_numbers_and_streams(algo, n_envs, noise):
+    team = _team(algo, n_envs, noise)
+    twin = copy.deepcopy(team.agents)  # the same learners, streams and noise: the reference path
+    obs = {name: np.random.default_rng(0).normal(size=(n_envs, 14)).astype(np.float32) for name in team.agent_names}
+    active = np.ones((n_envs, 3), dtype=bool)
+    active[:, 1] = False  # an agent out of every world is not asked
+    acting = TeamActing(team.agent_names, n_envs)
+    for _ in range(3):
+        got = acting.actions(team.agents, obs, active)
+        expected = {name: sample_action(twin[name], obs[name], active[:, i]) for i, name in enumerate(team.agent_names)}
+        for name in team.agent_names:
+            assert got[name].dtype == np.float32 and np.array_equal(got[name], expected[name]), name
+    for name in team.agent_names:  # every stream drew the same numbers, in numpy and torch
+        a, b = team.agents[name].team_rng, twin[name].team_rng
+        assert np.array_equal(a.np_random.get_state()[1], b.np_random.get_state()[1])
+        assert th.equal(a._th_state, b._th_state)
+    assert (actor_plan(team.agents["agent_0"]) is not None) == (algo != "br_sac")  # SAC samples: its own path
+
+
+def test_team_acting_follows_training_and_a_replaced_policy():
+    team = _team("br_td3", 2, noise=False)
+    acting = TeamActing(team.agent_names, 2)
+    obs = {name: np.full((2, 14), 0.3, np.float32) for name in team.agent_names}
+    active = np.ones((2, 3), dtype=bool)
+    before = acting.actions(team.agents, obs, active)["agent_0"]
+    learner = team.agents["agent_0"]
+    with th.no_grad():  # in place, as an optimizer step or load_state_dict writes
+        learner.actor.mu[0].bias.add_(1.0)
+    moved = acting.actions(team.agents, obs, active)["agent_0"]
+    assert not np.array_equal(before, moved)
+    assert np.array_equal(moved, sample_action(learner, obs["agent_0"], active[:, 0]))
+    learner.policy = copy.deepcopy(learner.policy)  # a new policy object: the plan is built again
+    with th.no_grad():
+        learner.policy.actor.mu[0].bias.sub_(2.0)
+    replaced = acting.actions(team.agents, obs, active)["agent_0"]
+    assert not np.array_equal(replaced, moved)
+    assert np.array_equal(replaced, sample_action(learner, obs["agent_0"], active[:, 0]))
+
+
+@pytest.mark.parametrize("n_envs", [1, 5])
+def test_add_row_fills_the_cells_of_sb3s_add(n_envs):
+    from gymnasium import spaces
+
+    from sb3_br.common.layout import AgentLayout
+
+    layout = AgentLayout((2, 3), 0)
+    buffers = [JointReplayBuffer(7, spaces.Box(-1, 1, (4,)), spaces.Box(-1, 1, (2,)), "cpu", n_envs, layout=layout)
+               for _ in range(2)]
+    rng = np.random.default_rng(1)
+    for _ in range(9):  # wraps around: full and pos too
+        obs, nxt = rng.normal(size=(2, n_envs, 4)).astype(np.float32)
+        action, reward = rng.normal(size=(n_envs, 5)).astype(np.float32), rng.normal(size=(n_envs, 2))
+        term, trunc = rng.random(n_envs) < 0.3, rng.random(n_envs) < 0.3
+        buffers[0].add(obs, nxt, action, reward, term | trunc, [{"TimeLimit.truncated": bool(t)} for t in trunc])
+        buffers[1].add_row(obs, nxt, action, reward, term, trunc)
+    for field in ("observations", "next_observations", "actions", "rewards", "dones", "timeouts"):
+        a, b = getattr(buffers[0], field), getattr(buffers[1], field)
+        assert a.dtype == b.dtype and np.array_equal(a, b), field
+    assert (buffers[0].pos, buffers[0].full) == (buffers[1].pos, buffers[1].full)
+
+
+def test_vec_env_joint_path_steps_as_the_checked_one():
+    """The team's float32 actions take the joint path; any other input the checked one: the same step."""
+    steps = []
+    for cast in (np.float32, np.float64):  # float64: every action is checked one by one
+        env = MultiAgentVecEnv(envs.make_vec("CooperativeCollection-v0", 3, n_agents=3))
+        env.reset(seed=0)
+        rng = np.random.default_rng(2)
+        for t in range(30):
+            acts = {a: rng.uniform(-1.0, 1.0 + 5e-6, size=(3, 2)).astype(cast) for a in env.agents}
+            steps.append((cast, t, env.step(acts)))
+    half = len(steps) // 2
+    for (_, _, fast), (_, _, checked) in zip(steps[:half], steps[half:]):
+        assert np.array_equal(fast.joint_action, checked.joint_action) and fast.joint_action.dtype == np.float32
+        for name in fast.observations:
+            assert np.array_equal(fast.observations[name], checked.observations[name])
+            assert np.array_equal(fast.next_observations[name], checked.next_observations[name])
+        assert np.array_equal(fast.joint_reward, checked.joint_reward)
+    env = MultiAgentVecEnv(envs.make_vec("CooperativeCollection-v0", 2, n_agents=3))
+    env.reset(seed=0)
+    bad = {a: np.zeros((2, 2), np.float32) for a in env.agents}
+    bad["agent_1"][1, 0] = np.nan
+    with pytest.raises(ValueError, match=r"Action of 'agent_1' contains NaN or inf in world\(s\) \[1\]"):
+        env.step(bad)
