@@ -11,6 +11,7 @@ thread, interleaved so that the machine's drift hits both alike.
 
     .venv/bin/python benchmarks/protocol_run.py                  # budget 0.1, ~10 minutes
     .venv/bin/python benchmarks/protocol_run.py --budget 0.02 --algos br_td3-d --n-envs 64
+    .venv/bin/python benchmarks/protocol_run.py --compute --budget 0.05 --repeats 3   # threads / process learners
 
 The last lines extrapolate to the full protocol (budget 1) and to the Table 1 grid (96 runs on
 two processes): gradient steps and evaluations scale linearly with the budget.
@@ -20,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import hashlib
 import pathlib
 import statistics
 import tempfile
@@ -29,6 +31,7 @@ from typing import Any
 
 import torch as th
 
+from sb3_br.common import compute
 from sb3_br.common.callbacks import TeamEvalCallback
 from sb3_br.common.centralized.learner import CentralizedTeam
 from sb3_br.common.measured import add_record_option, record_stdout
@@ -83,10 +86,14 @@ def timed(split: Split) -> Iterator[None]:
         TeamEvalCallback._evaluate_due = evaluate  # type: ignore[method-assign]
 
 
-def one_run(label: str, n_envs: int, budget: float, fused: bool, seed: int = 0) -> dict[str, float]:
-    """Train one protocol run; returns wall time, its split and the run's counts."""
+def one_run(label: str, n_envs: int, budget: float, fused: bool, seed: int = 0,
+            team: dict[str, Any] | None = None) -> dict[str, Any]:
+    """Train one protocol run; returns wall time, its split, the run's counts and a digest of its actors.
+
+    :param team: team arguments beside the config's (``threads``, ``learners``, ``precision``)
+    """
     column = resolve_column(label)
-    params = dict(column.params)
+    params = {**column.params, **(team or {})}
     if column.algo not in ("itd3", "isac"):  # the independent learners are plain SB3: no fused path
         params["policy_kwargs"] = f"dict(net_arch=[64, 64], fused={fused})"
     cfg = load_run_config(column.algo, ENV_KEY, hyperparams=params)
@@ -100,8 +107,52 @@ def one_run(label: str, n_envs: int, budget: float, fused: bool, seed: int = 0) 
         wall = time.perf_counter() - start
     n_evals = 0 if result.eval_callback is None else result.eval_callback.n_evaluations
     steps = sum(learner._n_updates for learner in result.model.agents.values()) / result.model.n_agents
+    digest = hashlib.sha256()
+    for learner in result.model.agents.values():
+        for value in learner.policy.actor.state_dict().values():
+            digest.update(value.numpy().tobytes())
+    result.model.close()
     return {"wall": wall, "gradient": split.gradient, "evaluation": split.evaluation,
-            "collection": wall - split.gradient - split.evaluation, "evaluations": n_evals, "grad_steps": steps}
+            "collection": wall - split.gradient - split.evaluation, "evaluations": n_evals, "grad_steps": steps,
+            "actors": digest.hexdigest()[:16]}
+
+
+# --compute: one br-TD3-d run on 50 worlds with each way of using the cores (issue 26, item 2).
+COMPUTE_MODES: dict[str, dict[str, Any]] = {
+    "1 thread (baseline)": {},
+    "threads='auto'": {"threads": "auto"},
+    "learners='process'": {"learners": "process"},
+    "process + threads='auto'": {"learners": "process", "threads": "auto"},
+}
+
+
+def compare_compute(budget: float, repeats: int, n_envs: int = 50) -> None:
+    """Run :data:`COMPUTE_MODES` interleaved ``repeats`` times and print wall times, ratios and the
+    full-protocol extrapolation beside the baseline, and whether each run's actors equal the baseline's."""
+    one_run("br_td3-d", n_envs, 0.001, fused=True)  # warm-up: imports and first allocations
+    runs: dict[str, list[dict[str, Any]]] = {mode: [] for mode in COMPUTE_MODES}
+    for _ in range(repeats):
+        for mode, team in COMPUTE_MODES.items():
+            runs[mode].append(one_run("br_td3-d", n_envs, budget, fused=True, team=team))
+            print(f"  ran {mode:<26} {runs[mode][-1]['wall']:7.1f} s", flush=True)
+    cores = compute.usable_cores()
+    print(f"\nOne br-TD3-d protocol run at budget {budget:g} ({round(1e6 * budget):,} timesteps), {n_envs} worlds, "
+          f"{cores} cores, torch {th.__version__}, median of {repeats}; 'auto' picks {compute.auto_threads()} "
+          f"thread(s) in the team's process, {compute.auto_threads(3)} per worker of 3:")
+    print(f"{'mode':<27} {'wall s':>7} {'collect':>8} {'gradient':>9} {'eval':>6} {'x 1 thread':>10} "
+          f"{'full run s':>10} {'actors = baseline':>18}")
+    base = statistics.median(r["wall"] for r in runs["1 thread (baseline)"])
+    base_actors = runs["1 thread (baseline)"][0]["actors"]
+    for mode, rs in runs.items():
+        wall = statistics.median(r["wall"] for r in rs)
+        same = all(r["actors"] == base_actors for r in rs)
+        print(f"{mode:<27} {wall:7.1f} {statistics.median(r['collection'] for r in rs):8.1f} "
+              f"{statistics.median(r['gradient'] for r in rs):9.1f} {statistics.median(r['evaluation'] for r in rs):6.1f} "
+              f"{base / wall:10.2f} {wall / budget:10.0f} {same!s:>18}")
+    best = min(runs, key=lambda m: statistics.median(r["wall"] for r in runs[m]))
+    full = statistics.median(r["wall"] for r in runs[best]) / budget
+    print(f"Fastest here: {best} (~{full:.0f} s per full run, x 1 / budget; target of issue 26: <= 90 s on 2 "
+          f"idle cores). The load average of the machine is on the record's second line.")
 
 
 def main() -> None:
@@ -111,9 +162,15 @@ def main() -> None:
     parser.add_argument("--algos", nargs="+", default=["br_td3-d", "br_sac-d", "maddpg"], help="Table 1 labels")
     parser.add_argument("--n-envs", nargs="+", type=int, default=[1, 64], help="worlds stepped together")
     parser.add_argument("--repeats", type=int, default=1, help="runs of each cell (medians are printed)")
+    parser.add_argument("--compute", action="store_true",
+                        help="instead: br_td3-d on 50 worlds with 1 thread, threads='auto' and process learners")
     add_record_option(parser)
     args = parser.parse_args()
     th.set_num_threads(1)
+    if args.compute:
+        with record_stdout(args.record):
+            compare_compute(args.budget, args.repeats)
+        return
     with record_stdout(args.record):
         cells = [(a, b, f) for a in args.algos for b in args.n_envs for f in (True, False)]
         runs: dict[tuple[str, int, bool], list[dict[str, float]]] = {c: [] for c in cells}

@@ -10,7 +10,9 @@ every variant alike):
   action 2);
 * gradient steps/s of one agent at batch 1,024, (64, 64) networks: SB3 TD3, br-TD3 fused (the
   default) and ``fused=False`` (SB3's separate networks), SB3 SAC, br-SAC fused and separate,
-  MADDPG fused and separate, each with its ratio to SB3 TD3 and to its own SB3 base;
+  MADDPG fused and separate, each with its ratio to SB3 TD3 and to its own SB3 base, and the fused
+  br-TD3, MADDPG and br-SAC with ``precision="bf16"`` beside float32 (emulated, and said so, where the
+  CPU lacks AVX-512 BF16 / AMX and the team refuses it);
 * the cost of one greedy evaluation episode (100 steps, 3 agents) on one world and, per
   episode, on 10 worlds played side by side;
 * the wall time this implies for one run of the paper's protocol (Tables A1-A3): 1,000,000 joint
@@ -37,6 +39,7 @@ from stable_baselines3.common.noise import NormalActionNoise
 
 import envs
 from sb3_br import BRSAC, BRTD3, MADDPG
+from sb3_br.common import compute
 from sb3_br.common.evaluation import evaluate_team
 from sb3_br.common.measured import add_record_option, record_stdout
 from sb3_br.common.vec_env import as_team_env
@@ -234,11 +237,30 @@ def main() -> None:
             "br-SAC agent (dyadic, N=3), fused": ("SB3 SAC", team_grad_step(BRSAC, 20)),
             "br-SAC agent, fused=False": ("SB3 SAC", team_grad_step(BRSAC, 20, policy_kwargs={"fused": False})),
         }
+        # precision="bf16" beside each fused float32 row (issue 26 item 3). Where the team refuses it (no
+        # AVX-512 BF16 / AMX) the rows still run, autocast emulating bfloat16, and say so.
+        bf16_refusal = None
+        try:
+            compute.check_precision("bf16", "cpu")
+        except ValueError as error:
+            bf16_refusal = str(error)
+            compute.cpu_has_bf16 = lambda: True  # type: ignore[assignment]  # this process only: measure anyway
+        tag = " (emulated)" if bf16_refusal else ""
+        variants.update({
+            f"br-TD3 agent, fused, bf16{tag}": ("SB3 TD3 (baseline)", team_grad_step(BRTD3, 40, precision="bf16")),
+            f"MADDPG agent, fused, bf16{tag}": ("SB3 TD3 (baseline)", team_grad_step(MADDPG, 40, precision="bf16")),
+            f"br-SAC agent, fused, bf16{tag}": ("SB3 SAC", team_grad_step(BRSAC, 20, precision="bf16")),
+        })
         grads = interleaved_rates({name: fn for name, (_, fn) in variants.items()}, r)
         td3 = grads["SB3 TD3 (baseline)"]
         print(f"\n{'gradient steps, batch 1,024, (64, 64)':<46}{'steps/s':>14}{'x TD3':>8}{'x SB3 base':>12}")
         for name, rate in grads.items():
             print(f"{name:<46}{rate:>14,.0f}{rate / td3:>8.2f}{rate / grads[variants[name][0]]:>12.2f}")
+        for algo, base in (("br-TD3", "br-TD3 agent (dyadic, N=3), fused"), ("MADDPG", "MADDPG agent (N=3), fused"),
+                           ("br-SAC", "br-SAC agent (dyadic, N=3), fused")):
+            print(f"  {algo} bf16 / float32: {grads[f'{algo} agent, fused, bf16{tag}'] / grads[base]:.2f}x")
+        if bf16_refusal:
+            print(f"  bf16 rows emulated: the team refuses precision='bf16' on this CPU ({bf16_refusal})")
 
         one_world, ten_worlds = eval_episode_seconds(1, r), eval_episode_seconds(10, r)
         print(f"\ngreedy evaluation episode ({EPISODE} steps, br-TD3, 3 agents): {one_world * 1e3:.0f} ms on one world, "

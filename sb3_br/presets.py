@@ -62,8 +62,10 @@ EASY_LEARNING_RUNS: dict[str, tuple[int, bool]] = {
 EASY_EVAL_EPISODES, EASY_EVAL_SEED = 50, 123
 
 
-def easy_learning_run(algo: str, seed: int = 0) -> tuple[TeamEvaluation, TeamEvaluation]:
+def easy_learning_run(algo: str, seed: int = 0, **team_kwargs: Any) -> tuple[TeamEvaluation, TeamEvaluation]:
     """Train ``algo`` on the easy world as the learning tests do; return (trained team, random team).
+
+    ``team_kwargs`` go to the team beside the easy settings (``precision="bf16"``: benchmarks/bf16_learning.py).
 
     Both are evaluated greedily on the same 50 episodes (10 worlds, seed 123); the random team
     acts uniformly from the training env's spaces. On CPU the same seed gives the same numbers.
@@ -77,7 +79,7 @@ def easy_learning_run(algo: str, seed: int = 0) -> tuple[TeamEvaluation, TeamEva
     timesteps, noise = EASY_LEARNING_RUNS[algo]
     venv = envs.make_vec(EASY_ENV_ID, EASY_N_ENVS, **EASY_WORLD)
     extra = {"action_noise": easy_noise()} if noise else {}
-    model = get_algo(algo)("MlpPolicy", venv, seed=seed, **EASY_LEARNER, **extra)
+    model = get_algo(algo)("MlpPolicy", venv, seed=seed, **EASY_LEARNER, **extra, **team_kwargs)
     model.learn(timesteps)
     eval_env = envs.make_vec(EASY_ENV_ID, 10, **EASY_WORLD)
     trained = evaluate_team(model, eval_env, EASY_EVAL_EPISODES, seed=EASY_EVAL_SEED)

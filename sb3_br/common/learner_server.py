@@ -23,6 +23,7 @@ from stable_baselines3.common.logger import Logger
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 
 from sb3_br.common.agent_view import AgentSpaceEnv, store_row
+from sb3_br.common.compute import precision_scope
 from sb3_br.common.layout import AgentLayout
 from sb3_br.common.parent_watch import watch_parent
 
@@ -78,16 +79,19 @@ class LearnerServer:
 
     learner: OffPolicyAlgorithm
     layout: AgentLayout
+    precision: str = "float32"
 
     def start(self, agent: str, learner_class: type[OffPolicyAlgorithm], saved: bytes, env_spaces: Spaces | None,
-              layout: AgentLayout, device: str, threads: int) -> int:
+              layout: AgentLayout, device: str, threads: int, precision: str = "float32") -> int:
         """Load the learner (an empty buffer) and return this process's id.
 
         :param saved: the learner's SB3 zip, as ``learner.save`` writes it
         :param env_spaces: (observation space, action space, number of worlds), ``None`` without an env
         :param threads: torch threads of this worker
+        :param precision: what its rounds compute in (:func:`~sb3_br.common.compute.precision_scope`)
         """
         th.set_num_threads(threads)
+        self.precision = precision
         env = None if env_spaces is None else AgentSpaceEnv(*env_spaces, agent)
         self.learner = learner_class.load(io.BytesIO(saved), env=env, device=device)
         self.layout = layout
@@ -112,7 +116,7 @@ class LearnerServer:
         learner = self.learner
         learner.__dict__.update(acting)
         learner._update_current_progress_remaining(num_timesteps, total_timesteps)
-        with learner.team_rng:  # type: ignore[attr-defined]
+        with learner.team_rng, precision_scope(self.precision, learner.device):  # type: ignore[attr-defined]
             learner.train(gradient_steps=steps, batch_size=learner.batch_size)
         actor = learner.policy.actor  # type: ignore[union-attr]
         return {"actor": actor.state_dict(), "sde": _sde_matrices(actor), "team_rng": learner.team_rng,  # type: ignore[attr-defined]

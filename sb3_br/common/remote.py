@@ -395,6 +395,7 @@ def start_handles(
     device: str,
     ray_address: str | None = None,
     threads: int = 1,
+    precision: str = "float32",
 ) -> dict[str, LearnerHandle]:
     """One handle per agent; with workers, every worker started (in parallel) from its acting copy.
 
@@ -403,6 +404,7 @@ def start_handles(
     :param env_spaces: agent -> (observation space, action space, worlds), ``None`` without an env
     :param device: torch device of the workers' learners
     :param threads: torch threads of each worker
+    :param precision: what the workers' rounds compute in (:func:`~sb3_br.common.compute.precision_scope`)
     """
     if kind == "local":
         return {name: LocalHandle(name, learner, layouts[name]) for name, learner in learners.items()}
@@ -422,7 +424,7 @@ def start_handles(
             handle.learner.save(saved)
             spaces_of = None if env_spaces is None else env_spaces[name]
             handle._submit("start", name, type(handle.learner), saved.getvalue(), spaces_of, layouts[name],
-                           device, threads)
+                           device, threads, precision)
         for handle in handles.values():
             handle._result()
             handle.learner.replay_buffer = None  # the worker's buffer is the agent's buffer

@@ -11,6 +11,7 @@ read here.
 
 from __future__ import annotations
 
+import contextlib
 import sys
 import time
 from collections import deque
@@ -25,8 +26,9 @@ from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.type_aliases import MaybeCallback
 from stable_baselines3.common.utils import configure_logger
 
-from sb3_br.common import checks, remote
-from sb3_br.common.agent_view import PendingRows, check_agents_may_leave, sample_action, store_step
+from sb3_br.common import checks, compute, remote
+from sb3_br.common.acting import TeamActing
+from sb3_br.common.agent_view import PendingRows, check_agents_may_leave, store_step
 from sb3_br.common.episodes import RunningEpisodes, record_rollout
 from sb3_br.common.layout import AgentLayout
 from sb3_br.common.noise import noise_per_world, reset_finished
@@ -58,12 +60,17 @@ class TeamRollout:
     stats_window_size: int
     ep_info_buffer: deque[dict[str, Any]]
     _handles: dict[str, remote.LearnerHandle]
+    learners: str
+    device: str
+    threads: int | str | None
+    precision: str
     _env_seed: int | None
     _total_timesteps: int
     _num_timesteps_at_start: int
     _episode_num: int
     _last_obs: dict[str, np.ndarray] | None
     _pending_rows: dict[str, PendingRows] | None
+    _acting: TeamActing | None  # built at the first step (not saved)
     _episodes: RunningEpisodes
     _schedule: TrainSchedule
     n_agents: int  # properties of the façade
@@ -192,9 +199,11 @@ class TeamRollout:
         )
         callback.on_training_start(locals(), globals())
         callback.on_rollout_start()
-        while self.num_timesteps < total_timesteps:
-            if not self._team_step(callback, log_interval):
-                break
+        # With threads set, everything but the gradient steps (small batches) runs on one thread.
+        with compute.torch_threads(None if self.threads is None else 1):
+            while self.num_timesteps < total_timesteps:
+                if not self._team_step(callback, log_interval):
+                    break
         self._sync_learners()  # the workers' learners, whole, in the acting copies (agents)
         callback.on_rollout_end()
         callback.on_training_end()
@@ -204,10 +213,10 @@ class TeamRollout:
         """Act, step the worlds, store, and train the agents that are due. False stops training."""
         assert self.env is not None and self._last_obs is not None
         obs = self._last_obs
-        active = self.env.active
-        actions = {}
-        for i, name in enumerate(self.agent_names):
-            actions[name] = sample_action(self.agents[name], obs[name], active[:, i])
+        acting = getattr(self, "_acting", None)
+        if acting is None or acting.n_envs != self.n_envs or acting.agent_names != self.agent_names:
+            acting = self._acting = TeamActing(self.agent_names, self.n_envs)
+        actions = acting.actions(self.agents, obs, self.env.active)
         step = self.env.step(actions)
         self.num_timesteps += self.n_envs
         for learner in self.agents.values():
@@ -258,7 +267,17 @@ class TeamRollout:
         if isinstance(gradient_steps, int):
             gradient_steps = {name: gradient_steps for name in (agents or list(self.agents))}
         rounds = {name: steps for name, steps in gradient_steps.items() if agents is None or name in agents}
-        remote.run_rounds(self._handles, rounds, self.num_timesteps, max(self._total_timesteps, 1))
+        with self._round_scope():
+            remote.run_rounds(self._handles, rounds, self.num_timesteps, max(self._total_timesteps, 1))
+
+    def _round_scope(self) -> contextlib.AbstractContextManager[Any]:
+        """What the rounds of learners in this process run in: the team's ``threads`` and ``precision``
+        (workers set their own: :mod:`sb3_br.common.compute`); nothing at all by default."""
+        if self.threads is None and self.precision == "float32":
+            return contextlib.nullcontext()
+        local = self.learners == "local"
+        return compute.round_scope(compute.round_threads(self.threads) if local else None,
+                                   self.precision if local else "float32", self.device)
 
     def dump_logs(self) -> None:
         """Write rollout and time statistics (SB3's ``_dump_logs`` for a team)."""

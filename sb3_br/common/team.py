@@ -20,7 +20,7 @@ from stable_baselines3.common.noise import ActionNoise
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.utils import configure_logger
 
-from sb3_br.common import checks, remote, save_load
+from sb3_br.common import checks, compute, remote, save_load
 from sb3_br.common.agent_view import AgentSpaceEnv, PendingRows, PrefixedLogger
 from sb3_br.common.layout import AgentLayout
 from sb3_br.common.rng import AgentRNG
@@ -32,7 +32,7 @@ from sb3_br.common.vec_env import MultiAgentVecEnv, as_team_env
 _TEAM_KWARGS = ("seed", "verbose", "tensorboard_log", "device")
 # Team attributes that are rebuilt on load, not saved: the env, the learners (saved one by one) and their
 # handles (workers), the logger, and the (at most B - 1 per agent) transitions waiting for a whole buffer row.
-_NOT_SAVED = ("env", "agents", "_handles", "_logger", "_last_obs", "ep_info_buffer", "_pending_rows")
+_NOT_SAVED = ("env", "agents", "_handles", "_logger", "_last_obs", "ep_info_buffer", "_pending_rows", "_acting")
 
 
 def _own_copy(kwargs: dict[str, Any]) -> dict[str, Any]:
@@ -60,6 +60,13 @@ class TeamAlgorithm(TeamRollout):
         same numbers in every mode. Not for MADDPG and MASAC, which train on every agent's data at once
     :param ray_address: ``HOST:PORT`` of the Ray cluster for ``learners="ray"`` (``None``: the Ray
         this process runs, or a new local one)
+    :param threads: torch intra-op threads of the gradient steps: ``None`` (default) leaves torch's
+        setting as it is; ``n`` trains with n threads and acts with one; ``"auto"`` picks n from this
+        process's cores (all of them for ``"local"`` learners, an equal share per worker process); see
+        :mod:`sb3_br.common.compute`
+    :param precision: ``"float32"`` (default) or ``"bf16"``: the gradient steps' forward and backward
+        passes under bfloat16 autocast, parameters and optimizer state in float32 (refused where the CPU
+        or GPU lacks bfloat16)
     :param learner_kwargs: SB3 keyword arguments of every learner (``learning_rate``,
         ``buffer_size``, ``learning_starts``, ``batch_size``, ``tau``, ``gamma``, ``train_freq``,
         ``gradient_steps``, ``action_noise``, ``policy_kwargs``, ...)
@@ -89,6 +96,9 @@ class TeamAlgorithm(TeamRollout):
     default_learner_kwargs: ClassVar[dict[str, Any]] = {}
     # Whether the learner takes ``layout=AgentLayout`` (the families written here); SB3's own do not.
     learner_takes_layout: ClassVar[bool] = False
+    # What a team saved before these options existed trains with.
+    threads: int | str | None = None
+    precision: str = "float32"
 
     def __init__(
         self,
@@ -102,10 +112,14 @@ class TeamAlgorithm(TeamRollout):
         device: str = "auto",
         learners: str = "local",
         ray_address: str | None = None,
+        threads: int | str | None = None,
+        precision: str = "float32",
         _init_setup_model: bool = True,
         **learner_kwargs: Any,
     ) -> None:
         remote.check_learners(learners, type(self).__name__, hasattr(self, "_centralized_batch"), ray_address)
+        self.threads = compute.check_threads(threads)
+        self.precision = compute.check_precision(precision, device)
         self.learners = learners
         self.ray_address = ray_address
         self._handles: dict[str, remote.LearnerHandle] = {}
@@ -204,8 +218,10 @@ class TeamAlgorithm(TeamRollout):
         if self.env is not None:
             env_spaces = {name: (self.observation_spaces[name], self.action_spaces[name], self.n_envs)
                           for name in self.agent_names}
+        # A worker's threads: the team's (an equal share of the cores each, with "auto"), one by default.
+        threads = compute.round_threads(self.threads, n_workers=len(self.agents)) or 1
         self._handles = remote.start_handles(self.learners, self.agents, self.layouts, env_spaces, self.device,
-                                             self.ray_address)
+                                             self.ray_address, threads=threads, precision=self.precision)
 
     def _sync_learners(self) -> None:
         """Bring each worker's learner (all networks, optimizers, counters) into its acting copy here."""
@@ -337,6 +353,7 @@ class TeamAlgorithm(TeamRollout):
         team.__dict__.update(saved.state)
         team.__dict__.update(env=None, agents={}, _handles={}, _logger=None, _last_obs=None, _pending_rows=None)
         team.device, team.learners, team.ray_address = device, learners, ray_address
+        compute.check_precision(team.precision, device)  # saved with bf16, loaded where there is none: one line
         team.ep_info_buffer = deque(maxlen=team.stats_window_size)
         # SB3's load seeds the env it is given (its _setup_model); without one, nothing is seeded.
         team._env_seed = team.seed if env is not None else None

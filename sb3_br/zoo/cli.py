@@ -87,8 +87,12 @@ def _train_parser(sub: Any) -> None:
     p.add_argument("--n-eval-envs", type=int, default=1, help="worlds of the evaluation env")
     p.add_argument("--save-freq", type=int, default=-1, help="checkpoint every n timesteps (<= 0: none)")
     p.add_argument("--log-interval", type=int, default=-1, help="dump logs every n episodes (-1: default)")
-    p.add_argument("--threads", "--num-threads", dest="num_threads", type=int, default=-1,
-                   help="torch threads of this run (-1: torch's default; reproduce and -optimize --n-jobs > 1 use 1 per process)")
+    p.add_argument("--threads", "--num-threads", dest="num_threads", type=_threads, default=-1,
+                   help="torch threads of this run (-1: torch's default; 'auto': the team's threads='auto', every "
+                        "core for the gradient steps, one for acting; reproduce and -optimize --n-jobs > 1 use 1 per process)")
+    p.add_argument("--precision", choices=("float32", "bf16"), default=None,
+                   help="the team's precision: bf16 runs the gradient steps under bfloat16 autocast (CPUs with "
+                        "AVX-512 BF16 / AMX, or CUDA; default: the config's, float32)")
     p.add_argument("--device", default="auto", help="torch device (cpu, cuda, auto)")
     p.add_argument("--verbose", type=int, default=1, help="0: quiet, 1: info")
     p.add_argument("-P", "--progress", action="store_true", help="show a progress bar")
@@ -201,6 +205,16 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _threads(value: str) -> int | str:
+    """``--threads``: an integer or ``auto``."""
+    if value == "auto":
+        return value
+    try:
+        return int(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer or 'auto', got {value!r}") from None
+
+
 def _positive(name: str, value: int | None) -> None:
     if value is not None and value < 1:
         raise ZooError(f"{name} must be at least 1, got {value}")
@@ -221,10 +235,14 @@ def _train(args: argparse.Namespace, argv: Sequence[str]) -> int:
         parse_key_values(args.env_kwargs, "--env-kwargs"),
         parse_key_values(args.eval_env_kwargs, "--eval-env-kwargs"),
     )  # fmt: skip
-    if args.num_threads > 0:
+    if args.num_threads == "auto":
+        cfg.hyperparams["threads"] = "auto"  # the team picks (sb3_br.common.compute)
+    elif args.num_threads > 0:
         import torch as th
 
         th.set_num_threads(args.num_threads)
+    if args.precision is not None:
+        cfg.hyperparams["precision"] = args.precision
     opts = TrainOptions(
         log_folder=args.log_folder, seed=args.seed, n_timesteps=args.n_timesteps or -1, n_envs=args.n_envs,
         eval_freq=args.eval_freq, eval_every_episodes=args.eval_every_episodes, eval_episodes=args.eval_episodes,

@@ -224,23 +224,24 @@ class CentralizedTeam(TeamAlgorithm):
         due = {name: steps for name, steps in gradient_steps.items() if agents is None or name in agents}
         if not due:
             return
-        learners = {name: self.agents[name] for name in due}
-        losses = {name: LossLog() for name in due}
-        for learner in learners.values():
-            learner._update_current_progress_remaining(self.num_timesteps, max(self._total_timesteps, 1))
-            learner.start_centralized_training()  # type: ignore[attr-defined]
-        batch_size = next(iter(learners.values())).batch_size
-        for k in range(max(due.values())):
-            active = [name for name in due if due[name] > k]
-            batch = self._centralized_batch(*self._sample_indices(batch_size))
-            targets = {}
-            # Targets and updates draw from torch only (the indices come from the team's generator).
-            for name in active:
-                with learners[name].team_rng.scope(numpy=False):
-                    targets[name] = learners[name].compute_targets(batch)  # type: ignore[attr-defined]
-            for name in active:
-                with learners[name].team_rng.scope(numpy=False):
-                    losses[name].extend(learners[name].train_centralized(batch, targets[name]))  # type: ignore[attr-defined]
-        for name, learner in learners.items():
-            learner.record_losses(losses[name])  # type: ignore[attr-defined]
-            learner.policy.set_training_mode(False)  # acting calls the policy directly, in eval mode
+        with self._round_scope():  # the team's threads and precision (nothing by default)
+            learners = {name: self.agents[name] for name in due}
+            losses = {name: LossLog() for name in due}
+            for learner in learners.values():
+                learner._update_current_progress_remaining(self.num_timesteps, max(self._total_timesteps, 1))
+                learner.start_centralized_training()  # type: ignore[attr-defined]
+            batch_size = next(iter(learners.values())).batch_size
+            for k in range(max(due.values())):
+                active = [name for name in due if due[name] > k]
+                batch = self._centralized_batch(*self._sample_indices(batch_size))
+                targets = {}
+                # Targets and updates draw from torch only (the indices come from the team's generator).
+                for name in active:
+                    with learners[name].team_rng.scope(numpy=False):
+                        targets[name] = learners[name].compute_targets(batch)  # type: ignore[attr-defined]
+                for name in active:
+                    with learners[name].team_rng.scope(numpy=False):
+                        losses[name].extend(learners[name].train_centralized(batch, targets[name]))  # type: ignore[attr-defined]
+            for name, learner in learners.items():
+                learner.record_losses(losses[name])  # type: ignore[attr-defined]
+                learner.policy.set_training_mode(False)  # acting calls the policy directly, in eval mode
