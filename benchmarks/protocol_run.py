@@ -120,6 +120,7 @@ def one_run(label: str, n_envs: int, budget: float, fused: bool, seed: int = 0,
 # --compute: one br-TD3-d run on 50 worlds with each way of using the cores (issue 26, item 2).
 COMPUTE_MODES: dict[str, dict[str, Any]] = {
     "1 thread (baseline)": {},
+    "threads=2": {"threads": 2},
     "threads='auto'": {"threads": "auto"},
     "learners='process'": {"learners": "process"},
     "process + threads='auto'": {"learners": "process", "threads": "auto"},
@@ -137,8 +138,9 @@ def compare_compute(budget: float, repeats: int, n_envs: int = 50) -> None:
             print(f"  ran {mode:<26} {runs[mode][-1]['wall']:7.1f} s", flush=True)
     cores = compute.usable_cores()
     print(f"\nOne br-TD3-d protocol run at budget {budget:g} ({round(1e6 * budget):,} timesteps), {n_envs} worlds, "
-          f"{cores} cores, torch {th.__version__}, median of {repeats}; 'auto' picks {compute.auto_threads()} "
-          f"thread(s) in the team's process, {compute.auto_threads(3)} per worker of 3:")
+          f"{cores} cores ({compute.idle_cores()} idle by the load average now), torch {th.__version__}, median of "
+          f"{repeats}; 'auto' picks {compute.auto_threads()} thread(s) in the team's process, "
+          f"{compute.auto_threads(3)} per worker of 3:")
     print(f"{'mode':<27} {'wall s':>7} {'collect':>8} {'gradient':>9} {'eval':>6} {'x 1 thread':>10} "
           f"{'full run s':>10} {'actors = baseline':>18}")
     base = statistics.median(r["wall"] for r in runs["1 thread (baseline)"])

@@ -114,3 +114,17 @@ def test_vec_env_joint_path_steps_as_the_checked_one():
     bad["agent_1"][1, 0] = np.nan
     with pytest.raises(ValueError, match=r"Action of 'agent_1' contains NaN or inf in world\(s\) \[1\]"):
         env.step(bad)
+
+
+@pytest.mark.parametrize("mu,sigma", [(np.zeros(2), 0.1 * np.ones(2)), (np.array([0.3, -0.7]), np.array([0.1, 0.37])),
+                                      (np.full((2, 3), 0.2), 0.05 * np.ones((2, 3)))])
+def test_draw_noise_gives_sb3s_normal_draws(mu, sigma):
+    """draw_noise computes SB3's np.random.normal(μ, σ) from the standard normal stream: the same numbers."""
+    from sb3_br.common.noise import draw_noise
+    from sb3_br.common.rng import AgentRNG
+
+    noise, rng, reference = NormalActionNoise(mu, sigma), AgentRNG(7), np.random.RandomState(7)
+    for _ in range(2_000):
+        expected = reference.normal(mu, sigma).astype(np.float32)
+        got = draw_noise(noise, rng)
+        assert got.dtype == expected.dtype and np.array_equal(got, expected)

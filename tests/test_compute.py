@@ -63,8 +63,17 @@ def test_threads_are_set_around_rounds_and_restored(monkeypatch):
     assert seen and set(seen) == {3}  # every round with the team's threads
     assert set(acting) == {1}  # acting and callbacks with one
     assert th.get_num_threads() == 1  # the process's own setting afterwards
-    assert compute.round_threads("auto", n_workers=3) == max(1, compute.usable_cores() // 3)
-    assert compute.round_threads("auto") == compute.usable_cores()
+
+
+
+def test_auto_counts_the_cores_other_processes_leave_idle(monkeypatch):
+    cores = compute.usable_cores()
+    monkeypatch.setattr(compute.os, "getloadavg", lambda: (1.0, 1.0, 1.0))  # this run alone
+    assert compute.round_threads("auto") == cores
+    assert compute.round_threads("auto", n_workers=3) == max(1, cores // 3)
+    monkeypatch.setattr(compute.os, "getloadavg", lambda: (cores + 3.0, 0.0, 0.0))  # every core busy elsewhere
+    assert compute.round_threads("auto") == 1
+    assert compute.round_threads(4) == 4 and compute.round_threads(None) is None
 
 
 @pytest.mark.parametrize("bad", [0, -1, 1.5, "two", True])

@@ -5,9 +5,9 @@ only around the learners' training rounds, wherever those run (the team's proces
 
 - ``threads``: ``None`` (default) leaves torch's threads as they are; an ``int`` n runs every
   round with n intra-op threads and the rest of ``learn()`` (acting, the env, evaluation: small
-  batches, faster on one) with one; ``"auto"`` picks n from the cores this process may use
-  (:func:`auto_threads`: all of them for learners in the team's process, an equal share for each
-  worker with ``learners="process"``). One thread gives the numbers of every run before; more
+  batches, faster on one) with one; ``"auto"`` picks n from the cores this process may use that
+  other processes leave idle (:func:`auto_threads`: all of them for learners in the team's
+  process, an equal share for each worker with ``learners="process"``), once per ``learn()``. One thread gives the numbers of every run before; more
   threads may sum floats in another order (``docs/guides/performance.md`` says which settings are
   bit-identical, ``tests/test_compute.py`` checks it).
 - ``precision``: ``"float32"`` (default) runs the rounds as they always ran; ``"bf16"`` runs their
@@ -49,10 +49,23 @@ def usable_cores() -> int:
     return max(1, os.cpu_count() or 1)
 
 
+def idle_cores() -> int:
+    """The usable cores that other processes do not keep busy: :func:`usable_cores` less the 1-minute
+    load average beyond this process's own run (at least one).
+
+    Measured (``benchmarks/protocol_run.py --compute``): on 2 cores already running two other
+    trainings, a run with 2 intra-op threads took 3.8x as long as with one (the threads wait for
+    each other on contended cores), so ``"auto"`` counts only the cores nobody else uses.
+    """
+    cores = usable_cores()
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else 1.0
+    return max(1, min(cores, cores - round(max(0.0, load - 1.0))))
+
+
 def auto_threads(n_workers: int = 1) -> int:
     """What ``threads="auto"`` picks for each of ``n_workers`` processes that train at once: an equal share
-    of :func:`usable_cores`, at least one (3 workers on 2 cores: one each)."""
-    return max(1, usable_cores() // max(1, n_workers))
+    of :func:`idle_cores`, at least one (3 workers on 2 cores: one each; a busy machine: one)."""
+    return max(1, idle_cores() // max(1, n_workers))
 
 
 def round_threads(threads: int | str | None, n_workers: int = 1) -> int | None:

@@ -46,13 +46,20 @@ def draw_noise(noise: ActionNoise, rng: AgentRNG) -> np.ndarray:
     agent's ``RandomState`` gives the same numbers without swapping the global state (0.2 ms per
     agent per step). Other noise processes run as written, inside the swapped stream.
     """
-    normal = rng.np_random.normal
     if type(noise) is NormalActionNoise:
-        return normal(noise._mu, noise._sigma).astype(noise._dtype)
+        return _normal(rng.np_random, noise)
     if isinstance(noise, VectorizedActionNoise) and all(type(n) is NormalActionNoise for n in noise.noises):
-        return np.stack([normal(n._mu, n._sigma).astype(n._dtype) for n in noise.noises])
+        return np.stack([_normal(rng.np_random, n) for n in noise.noises])
     with rng:
         return noise()
+
+
+def _normal(random: np.random.RandomState, noise: NormalActionNoise) -> np.ndarray:
+    """``random.normal(μ, σ)`` as SB3 draws it, computed as ``μ + σ · standard_normal``: numpy's legacy
+    normal is ``loc + scale * gauss`` of the same gauss stream, so the numbers are the same
+    (``tests/test_acting.py`` checks), at a fifth of the cost of broadcasting array arguments."""
+    mu, sigma = noise._mu, noise._sigma
+    return (mu + sigma * random.standard_normal(np.broadcast_shapes(np.shape(mu), np.shape(sigma)))).astype(noise._dtype)
 
 
 def reset_finished(noise: ActionNoise | None, worlds: np.ndarray) -> None:

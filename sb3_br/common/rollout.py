@@ -71,6 +71,7 @@ class TeamRollout:
     _last_obs: dict[str, np.ndarray] | None
     _pending_rows: dict[str, PendingRows] | None
     _acting: TeamActing | None  # built at the first step (not saved)
+    _auto_threads: int | None  # what threads="auto" chose for this learn() (not saved)
     _episodes: RunningEpisodes
     _schedule: TrainSchedule
     n_agents: int  # properties of the façade
@@ -174,6 +175,7 @@ class TeamRollout:
             if learner.action_noise is not None:
                 learner.action_noise.reset()  # as SB3's _setup_learn
         self._eval_mode()
+        self._auto_threads = compute.round_threads(self.threads) if self.threads == compute.AUTO else None
         return total_timesteps, self._init_callback(callback, progress_bar)
 
     def learn(
@@ -276,8 +278,11 @@ class TeamRollout:
         if self.threads is None and self.precision == "float32":
             return contextlib.nullcontext()
         local = self.learners == "local"
-        return compute.round_scope(compute.round_threads(self.threads) if local else None,
-                                   self.precision if local else "float32", self.device)
+        threads = None
+        if local and self.threads is not None:  # "auto": chosen once per learn() (the load moves with our threads)
+            threads = getattr(self, "_auto_threads", None) if self.threads == compute.AUTO else self.threads
+            threads = threads or compute.round_threads(self.threads)
+        return compute.round_scope(threads, self.precision if local else "float32", self.device)
 
     def dump_logs(self) -> None:
         """Write rollout and time statistics (SB3's ``_dump_logs`` for a team)."""
