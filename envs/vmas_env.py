@@ -432,7 +432,13 @@ class VmasVecEnv:
         ok = isinstance(index, numbers.Integral) and not isinstance(index, (bool, np.bool_))
         if not ok or not 0 <= index < self.num_envs:
             raise ValueError(f"index must be an integer in [0, {self.num_envs}), got {index!r}")
-        frame = self._call(self._env.render, mode="rgb_array", env_index=int(index))
+        try:
+            frame = self._call(self._env.render, mode="rgb_array", env_index=int(index))
+        except Exception as exc:  # pyglet without a display or EGL fails deep inside (NotImplementedError, ...)
+            if getattr(self._env, "viewer", None) is not None:
+                raise
+            raise RuntimeError(f"VMAS cannot render here: its renderer (pyglet) needs a display or EGL, e.g. run "
+                               f"under xvfb-run ({type(exc).__name__}: {exc})") from exc
         return np.ascontiguousarray(frame, dtype=np.uint8)
 
     def close(self) -> None:

@@ -260,6 +260,6 @@ def test_consensus_study_plans_on_and_off_with_one_budget():
 
     study = load_study(pathlib.Path(__file__).resolve().parents[1] / "studies" / "consensus.yml")
     specs = plan_study(study, StudyOptions(config="", out="unused"))
-    assert study.report == "teams" and len(specs) == 2 * 5 and {s.setting for s in specs} == {"collection3"}
+    assert study.report == "teams" and len(specs) == 2 * 10 and {s.setting for s in specs} == {"collection3"}
     assert {s.cfg.hyperparams.get("br_consensus", 0.0) for s in specs} == {0.0, 1.0}
     assert len({s.cfg.n_timesteps for s in specs}) == 1 and {s.cfg.env_kwargs["n_agents"] for s in specs} == {3}

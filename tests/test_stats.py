@@ -66,8 +66,11 @@ def test_summary_from_evaluations_averages_the_last_k(tmp_path: pathlib.Path) ->
     path = stats.collect_run(run, tmp_path / "results", "random")
     assert path == tmp_path / "results" / "random" / "br_td3-d" / "seed_3.json"
     loaded = RunSummary.from_json(path)
-    assert loaded == dataclasses.replace(s, d_ex=11, n_timesteps=750, wall_time_s=2.5,
-                                         evaluations="seed_3.evaluations.npz")
+    # The run length is done.json's (750): the areas under the curves are normalized by it.
+    assert loaded == stats.summary_from_evaluations(ev, "br_td3-d", "random", 3, d_ex=11, n_timesteps=750,
+                                                    wall_time_s=2.5, evaluations_file="seed_3.evaluations.npz")
+    assert loaded == dataclasses.replace(s, d_ex=11, n_timesteps=750, wall_time_s=2.5, auc_success=loaded.auc_success,
+                                         auc_return=loaded.auc_return, evaluations="seed_3.evaluations.npz")
     npz = loaded.evaluations_path(path)
     assert npz is not None and npz.read_bytes() == (run / "evaluations.npz").read_bytes()
     assert json.loads(path.read_text())["agent_returns"] == {"agent_0": -40.0, "agent_1": -80.0}

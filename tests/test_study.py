@@ -105,7 +105,7 @@ def test_tiny_study_runs_end_to_end_and_resumes_from_its_records(tmp_path: pathl
     assert noisy["settings"]["hyperparams"]["env_kwargs"] == {"max_cycles": 10, "n_agents": 3, "static_goals": True}
 
     table = (out / "tiny.md").read_text()
-    assert "| setting | variant | algorithm | runs | success | r | d_ev | d_ex | wall |" in table
+    assert "| setting | variant | algorithm | runs | success | return | AUC success | r | d_ev | d_ex | wall |" in table
     rows = {line.split("|")[2].strip(): [c.strip() for c in line.split("|")[1:-1]]
             for line in table.splitlines() if line.startswith("| static |")}
     assert set(rows) == {"br_td3-d", "br_td3-d.noise=0.3"}
@@ -191,7 +191,8 @@ def test_benchmark_study_reports_iqm_and_measures_the_random_team(tmp_path: path
         if line.startswith(("| br-TD3-d |", "| MADDPG |")):
             rows.setdefault(line.split("|")[1].strip(), []).append([c.strip() for c in line.split("|")[2:-1]])
     assert set(rows) == {"br-TD3-d", "MADDPG"}
-    for headline, events, cost in rows.values():  # spread: no success rate and no successful episodes to count
+    assert len(rows["MADDPG"]) == 4 and len(rows["br-TD3-d"]) == 3  # MADDPG's 4th: paired with br-TD3-d
+    for headline, events, cost, *_ in rows.values():  # spread: no success rate and no successful episodes to count
         assert headline[0] == "4" and headline[3] == "—" and "—" not in (headline[1], headline[2], headline[4])
         assert events[1] == "—" and events[0] != "—"
         assert len(cost) == 2 and all(cell.endswith(" s") for cell in cost)  # every run recorded its wall time
@@ -230,9 +231,10 @@ def test_the_shipped_study_files_plan_every_cell():
 
     benchmark = load_study(ROOT / "studies" / "benchmark.yml")
     specs = plan_study(benchmark, opts)
-    assert benchmark.report == "benchmark" and {s.seed for s in specs} == set(range(5))
+    assert benchmark.report == "benchmark" and {s.seed for s in specs} == set(range(8))
     assert {v.column.label for v in benchmark.variants} == set(COLUMNS) and len(COLUMNS) == len(ALGOS) + 2
-    assert [s.env_key for s in benchmark.settings] == ["EasyCollection-v0", "Collection3-v0", "SimpleSpread-v3"]
+    assert [s.env_key for s in benchmark.settings] == ["EasyCollection-v0", "Collection3-v0", "SimpleSpread-v3",
+                                                       "VmasNavigation-v0", "VmasBalance-v0", "VmasGiveWay-v0"]
     for setting in benchmark.settings:  # one budget for every algorithm, shared learner settings alike
         cfgs = [s.cfg for s in specs if s.setting == setting.name]
         assert len({c.n_timesteps for c in cfgs}) == 1 and len({c.n_envs for c in cfgs}) == 1
@@ -242,10 +244,10 @@ def test_the_shipped_study_files_plan_every_cell():
     ablation = load_study(ROOT / "studies" / "ablation.yml")
     assert [v.column.label for v in ablation.variants] == ["br_td3-d", "br_td3-d.no_native_critic",
                                                            "br_td3-d.no_best_response", "itd3"]
-    assert [s.env_key for s in ablation.settings] == ["Collection3-v0"] and ablation.seeds == list(range(5))
+    assert [s.env_key for s in ablation.settings] == ["Collection3-v0"] and ablation.seeds == list(range(10))
     switches = {"use_native_critic", "use_best_response"}
     if switches <= set(algo_parameters(ALGOS["br_td3"])):
-        assert len(plan_study(ablation, opts)) == 4 * 5
+        assert len(plan_study(ablation, opts)) == 4 * 10
     else:  # the learner does not take the switches yet: the schema names the first one it refuses
         with pytest.raises(ZooError, match="unknown key 'use_native_critic'"):
             plan_study(ablation, opts)

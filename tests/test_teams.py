@@ -7,6 +7,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 import pathlib
+import re
 
 import numpy as np
 import pytest
@@ -389,22 +390,32 @@ def test_teams_report_reads_teams_from_agent_names():
     half = 12.706204736174707 * np.std([15.0, 35.0], ddof=1) / np.sqrt(2)  # t(0.975, 1 dof)
     assert mean == 25.0 and low == pytest.approx(25.0 - half) and high == pytest.approx(25.0 + half)
     lines = teams_table(runs, ["tag"], {"v": "br_td3"}, {("tag", "v"): 5})
-    assert "| variant | algorithm | runs | adversary return | agent return |" in lines
+    assert "| variant | algorithm | runs | adversary return | agent return | wall |" in lines
     row = next(line for line in lines if line.startswith("| v |"))
     assert row.startswith("| v | br_td3 | 2/5 | 25.00 [") and "| −4.00 [" in row
     # The random team's reference row: each team's mean over its agents, one value, no interval.
     random = {"tag": {"agent_returns": {"adversary_0": 1.0, "adversary_1": 2.0, "agent_0": -7.0},
                       "success_rate": 0.0, "success_flag": False}}
     lines = teams_table(runs, ["tag"], {"v": "br_td3"}, {("tag", "v"): 5}, random)
-    assert lines[lines.index(row) + 1] == "| random team | random | — | 1.50 | −7.00 |"
+    assert lines[lines.index(row) + 1] == "| random team | random | — | 1.50 | −7.00 | — |"
     # A world that reports success gets a success column: the runs' final success rates, the random team's.
     random["tag"]["success_flag"], random["tag"]["success_rate"] = True, 0.25
     runs = [dataclasses.replace(r, success_rate=rate) for r, rate in zip(runs, (0.5, 0.7))]
     lines = teams_table(runs, ["tag"], {"v": "br_td3"}, {("tag", "v"): 5}, random)
-    assert "| variant | algorithm | runs | adversary return | agent return | success |" in lines
+    assert "| variant | algorithm | runs | adversary return | agent return | success | wall |" in lines
     row = next(line for line in lines if line.startswith("| v |"))
     assert row.startswith("| v | br_td3 | 2/5 | 25.00 [") and "| −4.00 [" in row and "| 0.60 [" in row
-    assert "| random team | random | — | 1.50 | −7.00 | 0.25 |" in lines
+    assert "| random team | random | — | 1.50 | −7.00 | 0.25 | — |" in lines
+
+
+def test_readme_competitive_snippet_runs(capsys):
+    readme = pathlib.Path(__file__).resolve().parents[1] / "README.md"
+    section = readme.read_text().split("### Competitive and mixed teams", 1)[1].split("\n### ", 1)[0]
+    blocks = re.findall(r"```python\n(.*?)```", section, flags=re.S)
+    assert len(blocks) == 1
+    exec(compile(blocks[0], "README.md", "exec"), {"__name__": "readme"})
+    out = capsys.readouterr().out
+    assert "('general_sum', 'general_sum', 'general_sum')" in out and "\n3\n" in out
 
 
 def test_teams_train_the_same_in_worker_processes():

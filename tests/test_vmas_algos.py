@@ -59,9 +59,9 @@ def test_cli_train_and_enjoy_gif(tmp_path: Path, capsys: pytest.CaptureFixture[s
     try:
         main(["enjoy", "--algo", "br_td3", "--env", "VmasNavigation-v0", "-f", str(tmp_path), "-n", "10",
               "--gif", str(gif)])  # fmt: skip
-    except Exception as exc:  # VMAS renders through pyglet: EGL or a display
-        if "pyglet" in type(exc).__module__ or "display" in str(exc).lower():
-            pytest.skip(f"VMAS cannot render here: {exc}")
+    except RuntimeError as exc:  # VMAS renders through pyglet: EGL or a display (envs/vmas_env.py says which)
+        if "VMAS cannot render here" in str(exc):
+            pytest.skip(str(exc))
         raise
     out = capsys.readouterr().out
     assert "Episode 1: length 10" in out and "Saved 11 frames" in out
