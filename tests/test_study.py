@@ -107,14 +107,16 @@ def test_tiny_study_runs_end_to_end_and_resumes_from_its_records(tmp_path: pathl
     table = (out / "tiny.md").read_text()
     assert "| setting | variant | algorithm | runs | success | return | AUC success | r | d_ev | d_ex | wall |" in table
     rows = {line.split("|")[2].strip(): [c.strip() for c in line.split("|")[1:-1]]
-            for line in table.splitlines() if line.startswith("| static |")}
+            for line in table.split("## Paired")[0].splitlines() if line.startswith("| static |")}
     assert set(rows) == {"br_td3-d", "br_td3-d.noise=0.3"}
     for variant, row in rows.items():
         record = json.loads((out / "records" / "static" / variant / "seed_0.json").read_text())
         assert row[2:4] == ["br_td3", "1/1"]
-        assert row[4] == f"{record['success_rate']:.2f} ± 0.00" and row[6] == f"{record['d_ev']:.1f} ± 0.0"
-        assert row[5].startswith("−")  # the rewards are negative distances
-        assert row[8] == f"{record['wall_time_s']:.0f} s"
+        assert row[4] == f"{record['success_rate']:.2f} ± 0.00" and row[8] == f"{record['d_ev']:.1f} ± 0.0"
+        assert row[5] == f"{record['team_return']:.1f} ± 0.0".replace("-", "−")
+        assert row[6] == f"{record['auc_success']:.2f} ± 0.00"
+        assert row[7].startswith("−")  # the rewards are negative distances
+        assert row[10] == f"{record['wall_time_s']:.0f} s"
     assert (out / "tiny.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
     # The records alone: a second call trains nothing, --report-only writes the same table.
@@ -191,7 +193,7 @@ def test_benchmark_study_reports_iqm_and_measures_the_random_team(tmp_path: path
         if line.startswith(("| br-TD3-d |", "| MADDPG |")):
             rows.setdefault(line.split("|")[1].strip(), []).append([c.strip() for c in line.split("|")[2:-1]])
     assert set(rows) == {"br-TD3-d", "MADDPG"}
-    assert len(rows["MADDPG"]) == 4 and len(rows["br-TD3-d"]) == 3  # MADDPG's 4th: paired with br-TD3-d
+    assert len(rows["MADDPG"]) == 5 and len(rows["br-TD3-d"]) == 3  # MADDPG's last 2: paired with br-TD3-d, per setting
     for headline, events, cost, *_ in rows.values():  # spread: no success rate and no successful episodes to count
         assert headline[0] == "4" and headline[3] == "—" and "—" not in (headline[1], headline[2], headline[4])
         assert events[1] == "—" and events[0] != "—"

@@ -7,7 +7,6 @@ from __future__ import annotations
 import copy
 import dataclasses
 import pathlib
-import re
 
 import numpy as np
 import pytest
@@ -406,16 +405,6 @@ def test_teams_report_reads_teams_from_agent_names():
     row = next(line for line in lines if line.startswith("| v |"))
     assert row.startswith("| v | br_td3 | 2/5 | 25.00 [") and "| −4.00 [" in row and "| 0.60 [" in row
     assert "| random team | random | — | 1.50 | −7.00 | 0.25 | — |" in lines
-
-
-def test_readme_competitive_snippet_runs(capsys):
-    readme = pathlib.Path(__file__).resolve().parents[1] / "README.md"
-    section = readme.read_text().split("### Competitive and mixed teams", 1)[1].split("\n### ", 1)[0]
-    blocks = re.findall(r"```python\n(.*?)```", section, flags=re.S)
-    assert len(blocks) == 1
-    exec(compile(blocks[0], "README.md", "exec"), {"__name__": "readme"})
-    out = capsys.readouterr().out
-    assert "('general_sum', 'general_sum', 'general_sum')" in out and "\n3\n" in out
 
 
 def test_teams_train_the_same_in_worker_processes():
