@@ -41,6 +41,9 @@ def env():
         (BRTD3, {"action_noise": NormalActionNoise(np.zeros(3), np.ones(3))},
          "BRTD3, agent 'agent_0': action_noise draws shape (3,), but the agent's action has shape (2,)"),
         (ITD3, {"action_noise": OrnsteinUhlenbeckActionNoise(np.zeros(4), np.ones(4))}, "draws shape (4,)"),
+        (BRTD3, {"gamma": float("inf")}, "'gamma' must be a number in [0, 1], got inf"),
+        # A huge integer is finite: no OverflowError from converting it to a float on the way.
+        (BRTD3, {"learning_starts": -10**400}, "'learning_starts' must be an integer >= 0, got -1000"),
     ],
 )
 def test_a_bad_setting_is_one_line_naming_the_agent_and_the_key(env, cls, kwargs, message):
@@ -60,6 +63,16 @@ def test_a_bad_setting_is_one_line_naming_the_agent_and_the_key(env, cls, kwargs
 )
 def test_settings_in_range_are_taken(env, kwargs):
     BRTD3("MlpPolicy", env, **kwargs)
+
+
+def test_the_api_and_the_schema_share_one_range_check():
+    from sb3_br.common.checks import number_check
+    from sb3_br.zoo import schema
+
+    # The schema's types are YAML's (3.0 is an integer); the API's take numpy scalars. Same wording.
+    assert schema._in(1, integer=True)(3.0) is None and number_check(1, integer=True)(3.0) == "an integer >= 1"
+    assert number_check(0.0, 1.0)(np.float32(0.5)) is None and schema._in(0.0, 1.0)(np.float32(0.5)) is not None
+    assert number_check(0, integer=True)(10**400) is None and schema._in(0, integer=True)(10**400) is None
 
 
 def test_the_api_and_a_yaml_file_say_the_same(env, tmp_path, capsys, monkeypatch):

@@ -171,6 +171,21 @@ def test_env_keys_are_the_world_settings():
     assert list(env_parameters()) == list(WORLD_KEYS)
 
 
+def test_env_kwargs_are_checked_against_the_env_of_the_entry():
+    # mpe2's own keywords (simple_spread_v3's N, local_ratio) for an mpe2 entry, typed by their defaults
+    cfg = load_run_config("itd3", "SimpleSpread-v3", env_kwargs={"N": 2, "local_ratio": 0.25})
+    assert cfg.env_kwargs["N"] == 2 and cfg.env_id == "mpe2:simple_spread_v3"
+    with pytest.raises(ZooError, match=r"--env-kwargs: 'N' must be an integer, got 'two' \(str\)"):
+        load_run_config("itd3", "SimpleSpread-v3", env_kwargs={"N": "two"})
+    with pytest.raises(ZooError, match="--env-kwargs: unknown key 'n_agent'"):
+        load_run_config("itd3", "SimpleSpread-v3", env_kwargs={"n_agent": 2})
+    # a particle world's keywords stay WorldConfig's; a VMAS scenario's are VMAS's to check
+    with pytest.raises(ZooError, match="--env-kwargs: unknown key 'N'"):
+        load_run_config("itd3", "Collection3-v0", env_kwargs={"N": 2})
+    assert env_parameters("vmas:transport") is None
+    assert load_run_config("itd3", "VmasTransport-v0", env_kwargs={"package_mass": 2.0}).env_kwargs["package_mass"] == 2.0
+
+
 def test_kwargs_strings_are_evaluated_once(monkeypatch):
     import sb3_br.zoo.config as config_module
     import sb3_br.zoo.schema as schema_module

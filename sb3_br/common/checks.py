@@ -34,10 +34,13 @@ def _is_real(v: Any) -> bool:
     return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, (bool, np.bool_))
 
 
-def _number(low: float, high: float = math.inf, *, open_low: bool = False, integer: bool = False
-            ) -> Callable[[Any], str | None]:
-    """A finite number (an integer with ``integer``) in ``[low, high]`` (``(low, high]`` with ``open_low``):
-    ``None`` when ``v`` is one, else what was expected (the schema's wording)."""
+def number_check(low: float, high: float = math.inf, *, open_low: bool = False, integer: bool = False,
+                 is_int: Callable[[Any], bool] = _is_int, is_real: Callable[[Any], bool] = _is_real
+                 ) -> Callable[[Any], str | None]:
+    """A check for a finite number (an integer with ``integer``) in ``[low, high]`` (``(low, high]`` with
+    ``open_low``): it returns ``None`` when ``v`` is one, else what was expected, in the words every
+    error message uses. ``is_int`` and ``is_real`` say which types count: the API's take numpy
+    scalars, the zoo schema's (``sb3_br.zoo.schema``) take what YAML gives, ``3.0`` as an integer."""
     kind = "an integer" if integer else "a number"
     if high == math.inf:
         what = f"{kind} {'>' if open_low else '>='} {low:g}"
@@ -45,11 +48,16 @@ def _number(low: float, high: float = math.inf, *, open_low: bool = False, integ
         what = f"{kind} in {'(' if open_low else '['}{low:g}, {high:g}]"
 
     def check(v: Any) -> str | None:
-        typed = _is_int(v) if integer else _is_real(v)
-        ok = typed and math.isfinite(float(v)) and (v > low if open_low else v >= low) and v <= high
+        typed = is_int(v) if integer else is_real(v)
+        # An integer is finite; math.isfinite(10**400) would raise OverflowError converting it to float.
+        finite = typed and (isinstance(v, (int, np.integer)) or math.isfinite(v))
+        ok = finite and (v > low if open_low else v >= low) and v <= high
         return None if ok else what
 
     return check
+
+
+_number = number_check
 
 
 def _learning_rate(v: Any) -> str | None:

@@ -243,18 +243,18 @@ def load_run_config(
     if not isinstance(entry, dict):
         raise ZooError(f"{where}: the entry must be a mapping of hyperparameters, got {describe(entry)}")
     entry = copy.deepcopy(entry)
-    validate_hyperparams(entry, algo_cls, where)
+    validate_hyperparams(entry, algo_cls, where, env_id)
     if entry.get("env_id", env_id) != env_id:
         raise ZooError(f"{where}: env_id {entry['env_id']!r} differs from the key's env id {env_id!r}")
     overrides = dict(hyperparams or {})
-    validate_hyperparams(overrides, algo_cls, "-params")
+    validate_hyperparams(overrides, algo_cls, "-params", env_id)
     if "env_id" in overrides:
         raise ZooError("-params: 'env_id' belongs to a config variant; choose the variant with --env")
     merged = {**entry, **overrides}
     for key, extra, flag in (("env_kwargs", env_kwargs, "--env-kwargs"), ("eval_env_kwargs", eval_env_kwargs,
                                                                            "--eval-env-kwargs")):
         if extra:
-            validate_env_kwargs(extra, flag)
+            validate_env_kwargs(extra, flag, env_id)
             merged[key] = {**merged.get(key, {}), **extra}
     if merged.get("noise_type") is not None and "noise_std" not in merged:
         raise ZooError(f"{where}: 'noise_type' needs 'noise_std'")

@@ -81,7 +81,7 @@ def enjoy(opts: EnjoyOptions) -> list[dict[str, Any]]:
     path = model_path(run, opts.env, opts.load_best, opts.load_checkpoint)
     env_id, kwargs = run_env_kwargs(run, opts.env)
     if opts.env_kwargs:
-        validate_env_kwargs(opts.env_kwargs, "--env-kwargs")
+        validate_env_kwargs(opts.env_kwargs, "--env-kwargs", env_id)
         kwargs.update(opts.env_kwargs)
     if opts.n_timesteps < 1:
         raise ZooError(f"-n/--n-timesteps must be at least 1, got {opts.n_timesteps}")

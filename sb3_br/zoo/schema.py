@@ -22,6 +22,7 @@ from envs.core import WorldConfig
 from sb3_br.common.br.learner import BR_TARGETS, COST_ESTIMATES, check_anchor
 from sb3_br.common.br.policies import BR_MODES
 from sb3_br.common.br.teams import OPPONENT_MODES
+from sb3_br.common.checks import number_check
 from sb3_br.common.team import TeamAlgorithm
 from sb3_br.zoo.utils import ZooError
 
@@ -91,24 +92,13 @@ def _choice(*options: str) -> Check:
 
 
 def _in(low: float, high: float = math.inf, *, open_low: bool = False, integer: bool = False) -> Check:
-    """A finite number (an integer with ``integer``) in ``[low, high]`` (``(low, high]`` with ``open_low``).
+    """A finite number (an integer with ``integer``) in ``[low, high]`` (``(low, high]`` with ``open_low``),
+    as YAML writes it: the API's check (:func:`sb3_br.common.checks.number_check`) with the schema's types.
 
     The hyperparameters with a meaningful range get one: ``gamma: 2`` or ``tau: 5`` would train
     without a word and learn nothing (Eq. 9's discounted sum diverges, the target nets overshoot).
     """
-    kind = "an integer" if integer else "a number"
-    if high == math.inf:
-        what = f"{kind} {'>' if open_low else '>='} {low:g}"
-    else:
-        what = f"{kind} in {'(' if open_low else '['}{low:g}, {high:g}]"
-
-    def check(v: Any) -> str | None:
-        typed = _is_int(v) if integer else _is_real(v)
-        finite = typed and (isinstance(v, int) or math.isfinite(v))  # math.isfinite overflows on huge ints
-        ok = finite and (v > low if open_low else v >= low) and v <= high
-        return None if ok else what
-
-    return check
+    return number_check(low, high, open_low=open_low, integer=integer, is_int=_is_int, is_real=_is_real)
 
 
 _PROBABILITY = _in(0.0, 1.0)  # gamma
@@ -253,8 +243,23 @@ def algo_parameters(algo_cls: type[TeamAlgorithm]) -> dict[str, Check]:
     return checks
 
 
-def env_parameters() -> dict[str, Check]:
-    """Keyword arguments every particle world accepts (the fields of ``WorldConfig``), typed by their defaults."""
+def env_parameters(env_id: str | None = None) -> dict[str, Check] | None:
+    """Keyword arguments the env of ``env_id`` accepts, typed by their defaults: the fields of
+    ``WorldConfig`` for a particle world (also when ``env_id`` is ``None``), the arguments of mpe2's
+    ``raw_env`` for ``mpe2:<name>`` (less ``continuous_actions`` and ``render_mode``, which the zoo
+    sets), and ``None`` for ``vmas:<scenario>``: each VMAS scenario takes its own keywords, which
+    VMAS checks when it builds the world."""
+    if isinstance(env_id, str) and env_id.startswith("vmas:"):
+        return None
+    if isinstance(env_id, str) and env_id.startswith("mpe2:"):
+        from sb3_br.zoo.environments import mpe2_module
+
+        module = mpe2_module(env_id)
+        if module is not None and hasattr(module, "raw_env"):
+            params = inspect.signature(module.raw_env.__init__).parameters.values()
+            return {p.name: _check_for_default(p.default) for p in params
+                    if p.name not in ("self", "continuous_actions", "render_mode")
+                    and p.kind not in (p.VAR_KEYWORD, p.VAR_POSITIONAL)}
     return {
         f.name: _pos_int if f.name == "n_agents" else _check_for_default(f.default) for f in dataclasses.fields(WorldConfig)
     }
@@ -271,9 +276,12 @@ def _unknown_key(key: str, known: Iterable[str], where: str) -> ZooError:
     return ZooError(f"{where}: unknown key {key!r}{hint}")
 
 
-def validate_env_kwargs(kwargs: dict[str, Any], where: str) -> None:
-    """Refuse an unknown env argument or a value of the wrong type, naming it and ``where``."""
-    checks = env_parameters()
+def validate_env_kwargs(kwargs: dict[str, Any], where: str, env_id: str | None = None) -> None:
+    """Refuse an unknown argument of the env of ``env_id`` (a particle world when ``None``) or a value of
+    the wrong type, naming it and ``where``. A VMAS scenario's keywords are VMAS's to check."""
+    checks = env_parameters(env_id)
+    if checks is None:
+        return
     for key, value in kwargs.items():
         if key not in checks:
             raise _unknown_key(key, checks, where)
@@ -282,8 +290,10 @@ def validate_env_kwargs(kwargs: dict[str, Any], where: str) -> None:
             raise ZooError(f"{where}: {key!r} must be {expected}, got {describe(value)}")
 
 
-def validate_hyperparams(hyperparams: dict[str, Any], algo_cls: type[TeamAlgorithm], where: str) -> None:
-    """Refuse unknown keys, reserved keys and values of the wrong type, naming the key and ``where``."""
+def validate_hyperparams(hyperparams: dict[str, Any], algo_cls: type[TeamAlgorithm], where: str,
+                         env_id: str | None = None) -> None:
+    """Refuse unknown keys, reserved keys and values of the wrong type, naming the key and ``where``.
+    ``env_kwargs`` are checked against the env of the entry's own ``env_id``, else of ``env_id``."""
     checks = {**algo_parameters(algo_cls), **ZOO_KEYS}
     for key, value in hyperparams.items():
         if not isinstance(key, str):
@@ -296,7 +306,7 @@ def validate_hyperparams(hyperparams: dict[str, Any], algo_cls: type[TeamAlgorit
         if expected is not None:
             raise ZooError(f"{where}: {key!r} must be {expected}, got {describe(value)}")
         if key in ("env_kwargs", "eval_env_kwargs"):
-            validate_env_kwargs(value, f"{where}: {key}")
+            validate_env_kwargs(value, f"{where}: {key}", hyperparams.get("env_id", env_id))
         if key == "agent_kwargs":
             _validate_agent_kwargs(value, checks, where)
     if hyperparams.get("noise_type") is not None and "noise_std" not in hyperparams:

@@ -294,11 +294,15 @@ def cell_config(study: Study, setting: StudySetting, variant: StudyVariant, budg
     for part, at in ((study.hyperparams, f"{study.path}"), (setting.hyperparams, setting.where),
                      (variant.hyperparams, variant.where)):
         validate_hyperparams(part, algo_cls, f"{at}: hyperparams ({variant.column.algo})")
-    for owner in (setting, variant):
-        validate_env_kwargs(owner.env_kwargs, f"{owner.where}: env_kwargs")
-        validate_env_kwargs(owner.eval_env_kwargs, f"{owner.where}: eval_env_kwargs")
     hyperparams = {**study.hyperparams, **setting.hyperparams, **variant.hyperparams, **variant.column.params}
     where = f"{study.path}: settings {setting.name!r} x variants {variant.name!r}"
+    try:  # the zoo entry alone first: its env id says which env keywords the setting may give
+        env_id = load_run_config(variant.column.algo, setting.env_key).env_id
+    except ZooError as exc:
+        raise ZooError(f"{where}: {exc}") from None
+    for owner in (setting, variant):
+        validate_env_kwargs(owner.env_kwargs, f"{owner.where}: env_kwargs", env_id)
+        validate_env_kwargs(owner.eval_env_kwargs, f"{owner.where}: eval_env_kwargs", env_id)
     try:
         cfg = load_run_config(variant.column.algo, setting.env_key, hyperparams=hyperparams,
                               env_kwargs={**setting.env_kwargs, **variant.env_kwargs},
