@@ -73,6 +73,8 @@ def _error(argv: list[str], capsys: pytest.CaptureFixture[str]) -> str:
         ({"variants": [{"name": "v", "algo": "maddpg"}, {"name": "v", "algo": "itd3"}]},
          "tiny.yml: variants: name 'v' is used twice"),
         ({"report": "plot"}, "tiny.yml: 'report' must be one of table, benchmark"),
+        ({"bootstrap_reps": 100}, "tiny.yml: 'bootstrap_reps' must be a positive integer in a 'report: benchmark' study"),
+        ({"report": "benchmark", "bootstrap_reps": 0}, "'bootstrap_reps' must be a positive integer"),
         ({"budget": 1e-6}, "fewer than eval_every_episodes=2: the run would have no evaluation"),
         ({"reuse": ["no_such_records"]}, "tiny.yml: 'reuse': "),
         ({"compare": "paper"}, "tiny.yml: 'compare' must be one of table1"),
@@ -80,7 +82,7 @@ def _error(argv: list[str], capsys: pytest.CaptureFixture[str]) -> str:
          "tiny.yml: settings[0] (s): 'compare: table1' needs the paper's worlds"),
     ],
     ids=["top-key", "setting-key", "variant-key", "column", "env-key", "learner-key", "value", "env-kwarg", "column-param",
-         "owned-key", "name", "twice", "report", "no-evaluation", "reuse",
+         "owned-key", "name", "twice", "report", "reps-table", "reps-zero", "no-evaluation", "reuse",
          "compare", "compare-world"],
 )
 def test_bad_study_files_are_one_line_errors(tmp_path: pathlib.Path, capsys, changes, expected):
@@ -170,7 +172,8 @@ def test_benchmark_study_reports_iqm_and_measures_the_random_team(tmp_path: path
     # The benchmark's entries for the easy preset and mpe2's simple_spread (which has no success flag),
     # two columns, two seeds: 400 and 500 timesteps of 10-step episodes on 8 worlds.
     monkeypatch.chdir(tmp_path)
-    path = _study(tmp_path, report="benchmark", name="bench", seeds=[0, 1], budget=0.02,
+    # 100 bootstrap replications, not 2,000: rliable's intervals took 2/3 of this test's time.
+    path = _study(tmp_path, report="benchmark", name="bench", seeds=[0, 1], budget=0.02, bootstrap_reps=100,
                   hyperparams={**TINY_HYPERPARAMS, "eval_episodes": 2},
                   settings=[{"name": "collection", "env": "EasyCollection-v0", "env_kwargs": TINY_ENV,
                              "eval_env_kwargs": TINY_ENV},

@@ -17,6 +17,8 @@ of Table 1 -- ``br_td3-d``, ``maddpg``, ... -- with optional overrides that chan
     hyperparams: {}             # optional: over every cell
     reference: br_td3-d         # optional: the variant every other is compared with, seed by seed
                                 # (zoo/paired.py; default: the first variant)
+    bootstrap_reps: 2000        # optional, 'report: benchmark' only: rliable's bootstrap replications
+                                # (default stats.BOOTSTRAP_REPS; a test's tiny study needs fewer)
     eval_episodes: 50           # optional: greedy episodes per evaluation point (default: each entry's)
     eval_worlds: 50             # optional: worlds each evaluation spreads its episodes over (default 1)
     final_eval_episodes: 200    # optional: episodes of the final model's evaluation, on fresh worlds
@@ -75,7 +77,7 @@ from sb3_br.zoo.utils import ZooError, write_text
 
 REPORTS = ("table", "benchmark", "teams")
 STUDY_KEYS = ("name", "description", "report", "seeds", "budget", "n_envs", "hyperparams", "compare", "reuse",
-              "reference", "settings", "variants", *(EVALUATION_KEYS := ("eval_episodes", "eval_worlds",
+              "reference", "bootstrap_reps", "settings", "variants", *(EVALUATION_KEYS := ("eval_episodes", "eval_worlds",
                                                                           "final_eval_episodes")))
 SETTING_KEYS = ("name", "description", "env", "env_kwargs", "eval_env_kwargs", "hyperparams")
 VARIANT_KEYS = ("name", "description", "algo", "hyperparams", "env_kwargs", "eval_env_kwargs")
@@ -131,6 +133,7 @@ class Study:
     reuse: list[pathlib.Path] = field(default_factory=list)
     compare: str | None = None
     reference: str = ""
+    bootstrap_reps: int | None = None
 
 
 def _check_keys(data: dict[str, Any], allowed: tuple[str, ...], where: str) -> None:
@@ -247,6 +250,10 @@ def load_study(path: str | pathlib.Path) -> Study:
     if reference not in [v.name for v in variants]:
         raise ZooError(f"{where}: 'reference' must name one of the variants ({', '.join(v.name for v in variants)}), "
                        f"got {reference!r}")
+    reps = data.get("bootstrap_reps")
+    if reps is not None and (report != "benchmark" or isinstance(reps, bool) or not isinstance(reps, int) or reps < 1):
+        raise ZooError(f"{where}: 'bootstrap_reps' must be a positive integer in a 'report: benchmark' study, "
+                       f"got {reps!r} (report {report!r})")
     hyperparams = _hyperparams(data, where)
     for key in EVALUATION_KEYS:
         if key in data:
@@ -256,7 +263,7 @@ def load_study(path: str | pathlib.Path) -> Study:
     return Study(name=name, path=path, report=report, seeds=list(dict.fromkeys(seeds)), budget=float(budget),
                  settings=settings, variants=variants, n_envs=n_envs, hyperparams=hyperparams,
                  description=str(data.get("description", "")).strip(), reuse=reuse,
-                 compare=compare, reference=reference)
+                 compare=compare, reference=reference, bootstrap_reps=reps)
 
 
 @dataclass
@@ -597,7 +604,8 @@ def run_study(opts: StudyOptions) -> dict[str, pathlib.Path]:
         if not runs:
             raise ZooError(f"{records_dir}: no recorded run of study {study.name!r} yet: nothing to report")
         try:
-            written = write_benchmark_report(records_dir, out, runs=runs,
+            reps = {} if study.bootstrap_reps is None else {"reps": study.bootstrap_reps}
+            written = write_benchmark_report(records_dir, out, runs=runs, **reps,
                                              extra=paired_report(study, records, settings_without_success(records_dir)))
         except ValueError as exc:  # e.g. no run beats the random team yet: the normalized return is undefined
             raise ZooError(f"benchmark report of {study.name!r}: {exc}") from None
