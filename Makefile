@@ -28,7 +28,7 @@ test: $(STAMP)
 	# A PostgreSQL server for tests/test_postgres.py (apt, once); outside CI a failed install only skips that test.
 	bash tests/scripts/ensure_postgres.sh
 	# Two workers for two cores, one torch thread each: small networks run faster single-threaded.
-	OMP_NUM_THREADS=1 $(BIN)/python -m pytest -q -n 2
+	OMP_NUM_THREADS=1 $(BIN)/python -m pytest -q -n 2 --dist worksteal
 
 # The Sphinx site (docs/: Markdown pages through myst, the API from the docstrings) into docs/_build/html.
 docs: $(STAMP)

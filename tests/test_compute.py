@@ -102,8 +102,10 @@ def test_bf16_trains_under_autocast_with_float32_state(algo, monkeypatch, tmp_pa
     """bf16 (allowed here whatever this CPU has: autocast runs anywhere, only slower without BF16 units)
     changes the numbers of the gradient steps, never the dtype of a parameter or an optimizer state."""
     monkeypatch.setattr(compute, "cpu_has_bf16", lambda: True)
-    float32, _ = _train(algo)
-    bf16, team = _train(algo, precision="bf16")
+    # 60 transitions (28 gradient steps per agent): enough for bf16's rounding to show, and emulated
+    # bf16 is slow on a CPU without BF16 units.
+    float32, _ = _train(algo, steps=60)
+    bf16, team = _train(algo, steps=60, precision="bf16")
     assert bf16 != float32
     for learner in team.agents.values():
         for value in learner.policy.state_dict().values():

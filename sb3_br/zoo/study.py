@@ -625,7 +625,7 @@ def run_study(opts: StudyOptions) -> dict[str, pathlib.Path]:
         from sb3_br.zoo.stats import learning_curves_figure
 
         text = study_table(study, specs, records)
-        text += "\n" + paired_report(study, records) + diagnostics_table(study, records)
+        text += "\n" + paired_report(study, records) + "\n" + diagnostics_table(study, records)
         written = {}
         if study.compare == "table1":
             from sb3_br.zoo.paper_compare import comparison_figure, comparison_table, variant_rows
