@@ -5,7 +5,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test docs lint bench clean
+.PHONY: demo test test-slow docs lint bench clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -28,7 +28,14 @@ test: $(STAMP)
 	# A PostgreSQL server for tests/test_postgres.py (apt, once); outside CI a failed install only skips that test.
 	bash tests/scripts/ensure_postgres.sh
 	# Two workers for two cores, one torch thread each: small networks run faster single-threaded.
-	OMP_NUM_THREADS=1 $(BIN)/python -m pytest -q -n 2 --dist worksteal
+	# The tests marked slow (learning runs, local Ray clusters, worker-process equality runs: each well
+	# over 20 s here) are `make test-slow`; with them the suite passes 15 minutes on 2 cores.
+	OMP_NUM_THREADS=1 $(BIN)/python -m pytest -q -n 2 --dist worksteal -m "not slow" --durations=25
+
+# The slow tests alone (about 15 minutes on 2 cores): each algorithm beats a random team, the Ray
+# backends, process learners bit for bit, the reproduce grid, concurrent tuning workers.
+test-slow: $(STAMP)
+	OMP_NUM_THREADS=1 $(BIN)/python -m pytest -q -n 2 --dist worksteal -m slow
 
 # The Sphinx site (docs/: Markdown pages through myst, the API from the docstrings) into docs/_build/html.
 docs: $(STAMP)

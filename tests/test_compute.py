@@ -39,6 +39,7 @@ def test_one_thread_is_the_default_run_bit_for_bit(algo):
     assert th.get_num_threads() == 1 and team.threads == 1
 
 
+@pytest.mark.slow  # three worker processes
 def test_process_learners_with_threads_are_the_local_run_bit_for_bit():
     """learners='process' gives each worker one thread (auto on 2 cores with 3 agents): the local numbers."""
     local, _ = _train("br_td3", steps=80)
@@ -124,6 +125,7 @@ def test_bf16_trains_under_autocast_with_float32_state(algo, monkeypatch, tmp_pa
         type(team).load(tmp_path / "team.zip")
 
 
+@pytest.mark.slow  # three worker processes
 def test_bf16_reaches_the_worker_processes(monkeypatch):
     """learners='process': the workers' rounds run in bf16 too (the local bf16 numbers)."""
     monkeypatch.setattr(compute, "cpu_has_bf16", lambda: True)

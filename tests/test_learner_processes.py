@@ -102,6 +102,7 @@ def test_refusals_are_one_line():
 
 # One of each family (TD3 with a best response, SAC without): a worker runs whatever learner it is given
 # through the same seam, and BRSAC and ITD3 cost CI two more minutes for no other path of the worker's.
+@pytest.mark.slow
 @pytest.mark.parametrize("team_cls", [BRTD3, ISAC])
 def test_process_learners_give_the_numbers_of_local_ones(team_cls, tmp_path):
     """Same seed, same result: parameters, buffers and evaluations, over two learn() calls and a save/load

@@ -15,7 +15,8 @@ from sb3_br import BRTD3
 
 ray = need("ray", "ray")
 
-pytestmark = pytest.mark.usefixtures("one_torch_thread", "local_ray")
+# slow: a local Ray (head, GCS, one actor per agent) starts in well over 20 s on 2 cores.
+pytestmark = [pytest.mark.usefixtures("one_torch_thread", "local_ray"), pytest.mark.slow]
 
 NOISE = {"action_noise": NormalActionNoise(np.zeros(2), 0.2 * np.ones(2))}
 

@@ -59,6 +59,7 @@ def _ray_cli(args: list[str], cwd: pathlib.Path, ray_tmp: str | None = None) -> 
                           text=True, timeout=240)
 
 
+@pytest.mark.slow  # starts a local Ray: well over 20 s on 2 cores
 def test_without_an_address_the_cli_starts_a_local_ray_and_leaves_no_process(tmp_path: pathlib.Path):
     # Before the module's Ray exists: this driver starts its own and must stop every process of it.
     ray_tmp = tempfile.mkdtemp(prefix="sb3br-ray-")  # short: Ray's socket paths live under it
@@ -96,6 +97,7 @@ def local_ray() -> Iterator[str]:
         assert left == [], left
 
 
+@pytest.mark.slow  # starts a local Ray: well over 20 s on 2 cores
 def test_ray_tasks_give_the_local_backends_records_and_resume(local_ray: str, tmp_path: pathlib.Path, capsys,
                                                                 monkeypatch):
     monkeypatch.chdir(tmp_path)
@@ -138,6 +140,7 @@ def test_ray_tasks_give_the_local_backends_records_and_resume(local_ray: str, tm
     assert "| static | runs | 2/2 |" in (out / "table1.md").read_text()
 
 
+@pytest.mark.slow  # starts a local Ray: well over 20 s on 2 cores
 def test_a_study_through_the_ray_address_of_a_running_cluster(local_ray: str, tmp_path: pathlib.Path):
     study = {
         "name": "tiny", "seeds": [0], "budget": 0.0002,
@@ -162,6 +165,7 @@ def test_a_study_through_the_ray_address_of_a_running_cluster(local_ray: str, tm
     assert ray.available_resources().get("CPU") == 2
 
 
+@pytest.mark.slow  # starts a local Ray: well over 20 s on 2 cores
 def test_sigterm_cancels_the_outstanding_tasks(local_ray: str, tmp_path: pathlib.Path):
     # 50,000 timesteps per run: far longer than this test waits for.
     argv = [*GRID[:GRID.index("--budget")], "--budget", "0.05", *GRID[GRID.index("--budget") + 2:]]
