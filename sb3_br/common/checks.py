@@ -57,13 +57,10 @@ def number_check(low: float, high: float = math.inf, *, open_low: bool = False, 
     return check
 
 
-_number = number_check
-
-
 def _learning_rate(v: Any) -> str | None:
     if callable(v):
         return None  # a schedule: SB3 calls it with the progress remaining
-    return _number(0.0, open_low=True)(v) and "a number > 0 or a schedule (a callable of the progress remaining)"
+    return number_check(0.0, open_low=True)(v) and "a number > 0 or a schedule (a callable of the progress remaining)"
 
 
 def _train_freq(v: Any) -> str | None:
@@ -76,7 +73,7 @@ def _train_freq(v: Any) -> str | None:
 
 def _ent_coef(v: Any) -> str | None:
     if _is_real(v):
-        return _number(0.0)(v)
+        return number_check(0.0)(v)
     if v == "auto":
         return None
     if isinstance(v, str) and v.startswith("auto_"):
@@ -96,21 +93,21 @@ def _target_entropy(v: Any) -> str | None:
 # Key -> check of the value (None: fits; else what was expected). Only keys a caller gave are checked.
 CHECKS: dict[str, Callable[[Any], str | None]] = {
     "learning_rate": _learning_rate,
-    "buffer_size": _number(1, integer=True),
-    "learning_starts": _number(0, integer=True),
-    "batch_size": _number(1, integer=True),
-    "tau": _number(0.0, 1.0, open_low=True),  # 0 freezes the target networks, > 1 overshoots them
-    "gamma": _number(0.0, 1.0),
+    "buffer_size": number_check(1, integer=True),
+    "learning_starts": number_check(0, integer=True),
+    "batch_size": number_check(1, integer=True),
+    "tau": number_check(0.0, 1.0, open_low=True),  # 0 freezes the target networks, > 1 overshoots them
+    "gamma": number_check(0.0, 1.0),
     "train_freq": _train_freq,
-    "gradient_steps": _number(-1, integer=True),  # -1: as many as transitions collected (SB3)
-    "policy_delay": _number(1, integer=True),
-    "target_policy_noise": _number(0.0),
-    "target_noise_clip": _number(0.0),
-    "target_update_interval": _number(1, integer=True),
+    "gradient_steps": number_check(-1, integer=True),  # -1: as many as transitions collected (SB3)
+    "policy_delay": number_check(1, integer=True),
+    "target_policy_noise": number_check(0.0),
+    "target_noise_clip": number_check(0.0),
+    "target_update_interval": number_check(1, integer=True),
     "ent_coef": _ent_coef,
     "target_entropy": _target_entropy,
-    "sde_sample_freq": _number(-1, integer=True),
-    "n_steps": _number(1, integer=True),
+    "sde_sample_freq": number_check(-1, integer=True),
+    "n_steps": number_check(1, integer=True),
 }
 
 

@@ -24,6 +24,7 @@ from sb3_br.common.br.policies import BR_MODES
 from sb3_br.common.br.teams import OPPONENT_MODES
 from sb3_br.common.checks import number_check
 from sb3_br.common.team import TeamAlgorithm
+from sb3_br.zoo.environments import MPE2_PREFIX, VMAS_PREFIX, mpe2_module
 from sb3_br.zoo.utils import ZooError
 
 _NUMBER = r"[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?"
@@ -249,11 +250,9 @@ def env_parameters(env_id: str | None = None) -> dict[str, Check] | None:
     ``raw_env`` for ``mpe2:<name>`` (less ``continuous_actions`` and ``render_mode``, which the zoo
     sets), and ``None`` for ``vmas:<scenario>``: each VMAS scenario takes its own keywords, which
     VMAS checks when it builds the world."""
-    if isinstance(env_id, str) and env_id.startswith("vmas:"):
+    if isinstance(env_id, str) and env_id.startswith(VMAS_PREFIX):
         return None
-    if isinstance(env_id, str) and env_id.startswith("mpe2:"):
-        from sb3_br.zoo.environments import mpe2_module
-
+    if isinstance(env_id, str) and env_id.startswith(MPE2_PREFIX):
         module = mpe2_module(env_id)
         if module is not None and hasattr(module, "raw_env"):
             params = inspect.signature(module.raw_env.__init__).parameters.values()
