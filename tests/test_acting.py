@@ -114,10 +114,29 @@ def test_vec_env_joint_path_steps_as_the_checked_one():
     bad["agent_1"][1, 0] = np.nan
     with pytest.raises(ValueError, match=r"Action of 'agent_1' contains NaN or inf in world\(s\) \[1\]"):
         env.step(bad)
+    bad["agent_1"][1, 0] = -np.inf  # the joint path's one reduction lets neither NaN nor inf through
+    with pytest.raises(ValueError, match=r"Action of 'agent_1' contains NaN or inf in world\(s\) \[1\]"):
+        env.step(bad)
+
+
+def test_clip_unit_is_np_clip_in_place():
+    """clip_unit gives np.clip(x, -1, 1)'s values bit for bit (NaN, infinities, signed zeros), in x itself."""
+    from sb3_br.common.noise import clip_unit
+
+    rng = np.random.default_rng(0)
+    for dtype in (np.float32, np.float64):
+        x = (rng.normal(size=(50, 3)) * 2).astype(dtype)
+        x[0, :] = [np.nan, np.inf, -np.inf]
+        x[1, :] = [-0.0, 0.0, 1.0]
+        expected = np.clip(x, -1.0, 1.0)
+        got = clip_unit(x)
+        assert got is x and got.dtype == expected.dtype
+        assert np.array_equal(got.view(np.uint8), expected.view(np.uint8))  # bits, so NaN and -0.0 count
 
 
 @pytest.mark.parametrize("mu,sigma", [(np.zeros(2), 0.1 * np.ones(2)), (np.array([0.3, -0.7]), np.array([0.1, 0.37])),
-                                      (np.full((2, 3), 0.2), 0.05 * np.ones((2, 3)))])
+                                      (np.full((2, 3), 0.2), 0.05 * np.ones((2, 3))),
+                                      (np.zeros(1), np.array([0.1, 0.2, 0.3]))])  # shapes that broadcast
 def test_draw_noise_gives_sb3s_normal_draws(mu, sigma):
     """draw_noise computes SB3's np.random.normal(μ, σ) from the standard normal stream: the same numbers."""
     from sb3_br.common.noise import draw_noise

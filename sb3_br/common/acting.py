@@ -29,7 +29,7 @@ from torch import nn
 from torch.nn import functional as F
 
 from sb3_br.common.agent_view import sample_action
-from sb3_br.common.noise import draw_noise
+from sb3_br.common.noise import clip_unit, draw_noise
 
 Layer = Callable[[th.Tensor], th.Tensor]
 # What each elementwise module's forward calls (nn.ReLU.forward is F.relu(x, inplace=False)).
@@ -153,7 +153,7 @@ class TeamActing:
                 actions[name] = sample_action(learner, obs[name], active[:, i])
             elif learner.action_noise is not None:
                 noise = draw_noise(learner.action_noise, learner.team_rng)  # type: ignore[attr-defined]
-                actions[name] = np.clip(action + noise, -1.0, 1.0)
+                actions[name] = clip_unit(action + noise)  # a fresh array: clipped in place
             else:
                 actions[name] = action.copy()  # the step's own array, as sample_action's
         return actions

@@ -14,7 +14,7 @@ from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
 from sb3_br.common.layout import AgentLayout
-from sb3_br.common.noise import draw_noise
+from sb3_br.common.noise import clip_unit, draw_noise
 from sb3_br.common.vec_env import TeamStep
 
 
@@ -231,7 +231,7 @@ def sample_action(learner: OffPolicyAlgorithm, obs: np.ndarray, active: np.ndarr
             action = learner.policy._predict(th.as_tensor(obs, device=learner.device), deterministic=False)
         action = action.cpu().numpy().astype(np.float32).reshape(len(obs), dim)
     if learner.action_noise is not None:
-        action = np.clip(action + draw_noise(learner.action_noise, rng), -1.0, 1.0)
+        action = clip_unit(action + draw_noise(learner.action_noise, rng))
     return action
 
 

@@ -59,7 +59,16 @@ def _normal(random: np.random.RandomState, noise: NormalActionNoise) -> np.ndarr
     normal is ``loc + scale * gauss`` of the same gauss stream, so the numbers are the same
     (``tests/test_acting.py`` checks), at a fifth of the cost of broadcasting array arguments."""
     mu, sigma = noise._mu, noise._sigma
-    return (mu + sigma * random.standard_normal(np.broadcast_shapes(np.shape(mu), np.shape(sigma)))).astype(noise._dtype)
+    shape = np.shape(mu)
+    if np.shape(sigma) != shape:  # SB3's arrays have one shape; broadcasting (10 us a call) only where they differ
+        shape = np.broadcast_shapes(shape, np.shape(sigma))
+    return (mu + sigma * random.standard_normal(shape)).astype(noise._dtype)
+
+
+def clip_unit(action: np.ndarray) -> np.ndarray:
+    """``np.clip(action, -1.0, 1.0)`` in place, as two ufuncs (``np.clip``'s dispatch costs more than
+    the clipping of a few numbers; the values are the same, NaN included)."""
+    return np.minimum(np.maximum(action, -1.0, out=action), 1.0, out=action)
 
 
 def reset_finished(noise: ActionNoise | None, worlds: np.ndarray) -> None:

@@ -31,6 +31,7 @@ from sb3_br.common.env_sources import (
     is_batched,
     refuse_black_death,
 )
+from sb3_br.common.noise import clip_unit
 
 # Actions may leave [-1, 1] by float round-off; anything beyond this is a caller's bug.
 _ACTION_TOLERANCE = 1e-5
@@ -260,9 +261,10 @@ class MultiAgentVecEnv:
                 return None
             parts.append(act.reshape(self.num_envs, -1))
         joint = np.concatenate(parts, axis=1)
-        if not np.isfinite(joint).all() or np.abs(joint).max(initial=0.0) > 1.0 + _ACTION_TOLERANCE:
+        # One reduction checks both: max propagates NaN, and NaN <= x is False (as inf <= x is).
+        if not np.abs(joint).max(initial=0.0) <= 1.0 + _ACTION_TOLERANCE:
             return None
-        return np.clip(joint, -1.0, 1.0, out=joint)
+        return clip_unit(joint)
 
     def step(self, actions: dict[str, np.ndarray]) -> TeamStep:
         """Step every world with normalized actions (agent -> (B, d) in [-1, 1]).
@@ -286,9 +288,18 @@ class MultiAgentVecEnv:
         env_actions = {a: env_joint[:, self._slices[a]].reshape(self.num_envs, *self.action_spaces[a].shape)
                        for a in self.agents}
         obs, rewards, terms, truncs, infos = self.source.step(env_actions)
+        # (B, N) flags and rewards, filled column by column (np.stack of N columns costs more at one world).
+        shape = (self.num_envs, self.n_agents)
+        term, trunc, joint_reward = np.empty(shape, bool), np.empty(shape, bool), np.empty(shape, np.float32)
+        for i, a in enumerate(self.agents):
+            term[:, i] = np.asarray(terms[a], dtype=bool).reshape(-1)
+            trunc[:, i] = np.asarray(truncs[a], dtype=bool).reshape(-1)
+            joint_reward[:, i] = np.asarray(rewards[a], dtype=np.float32).reshape(-1)
+        if not everyone:
+            joint_reward[~active] = 0.0
         # Each agent's own flags, only where it acted; a time limit on a terminal step is a termination.
-        term = np.stack([np.asarray(terms[a], dtype=bool).reshape(-1) for a in self.agents], axis=1) & active
-        trunc = np.stack([np.asarray(truncs[a], dtype=bool).reshape(-1) for a in self.agents], axis=1) & active & ~term
+        term &= active
+        trunc &= active & ~term
         remaining = active & ~(term | trunc)
         world_done = ~remaining.any(axis=1)
         # A world's episode ends with its last agent; its last step says how it ended.
@@ -296,19 +307,17 @@ class MultiAgentVecEnv:
         truncated = world_done & ~terminated
         self._active = remaining | world_done[:, None]
         everyone_next = bool(self._active.all())
-        observations, next_observations, joint_reward = {}, {}, []
+        observations, next_observations = {}, {}
         for i, a in enumerate(self.agents):
             o = np.asarray(obs[a], dtype=np.float32)
             nxt = np.asarray(infos.get(a, {}).get("terminal_observation", o), dtype=np.float32)
             observations[a] = o if everyone_next else _zero_where_out(o, self._active[:, i])
             next_observations[a] = nxt if everyone else _zero_where_out(nxt, active[:, i])
-            reward = np.asarray(rewards[a], dtype=np.float32).reshape(-1)
-            joint_reward.append(reward if everyone else np.where(active[:, i], reward, 0.0))
         return TeamStep(
             observations=observations,
             next_observations=next_observations,
             joint_action=joint,
-            joint_reward=np.stack(joint_reward, axis=1).astype(np.float32, copy=False),
+            joint_reward=joint_reward,
             terminated=terminated,
             truncated=truncated,
             success=self._success(infos),
