@@ -11,7 +11,7 @@ thread, interleaved so that the machine's drift hits both alike.
 
     .venv/bin/python benchmarks/protocol_run.py                  # budget 0.1, ~10 minutes
     .venv/bin/python benchmarks/protocol_run.py --budget 0.02 --algos br_td3-d --n-envs 64
-    .venv/bin/python benchmarks/protocol_run.py --compute --budget 0.05 --repeats 3   # threads / process learners
+    .venv/bin/python benchmarks/protocol_run.py --compute --budget 0.05 --repeats 3   # threads / process learners, at 2 budgets
 
 The last lines extrapolate to the full protocol (budget 1) and to the Table 1 grid (96 runs on
 two processes): gradient steps and evaluations scale linearly with the budget.
@@ -127,34 +127,52 @@ COMPUTE_MODES: dict[str, dict[str, Any]] = {
 }
 
 
+def extrapolate(short: float, long: float, budget: float) -> tuple[float, float]:
+    """``(fixed s, full run s)`` from the wall times of one mode at ``budget`` and at twice it: the
+    fixed part (workers' start, imports, first allocations) is paid once, the rest scales with the
+    timesteps, so a full run is ``fixed + (long - short) / budget`` (``x 1 / budget`` of a short run
+    would multiply the start-up too)."""
+    slope = max(long - short, 0.0)  # a negative one is noise (budgets too small to time)
+    fixed = max(short - slope, 0.0)  # the line through both points, at 0 timesteps
+    return fixed, fixed + slope / budget
+
+
 def compare_compute(budget: float, repeats: int, n_envs: int = 50) -> None:
-    """Run :data:`COMPUTE_MODES` interleaved ``repeats`` times and print wall times, ratios and the
-    full-protocol extrapolation beside the baseline, and whether each run's actors equal the baseline's."""
+    """Run :data:`COMPUTE_MODES` interleaved ``repeats`` times, each at ``budget`` and at twice it, and
+    print wall times, ratios and the full-protocol extrapolation beside the baseline, and whether each
+    run's actors equal the baseline's."""
     one_run("br_td3-d", n_envs, 0.001, fused=True)  # warm-up: imports and first allocations
-    runs: dict[str, list[dict[str, Any]]] = {mode: [] for mode in COMPUTE_MODES}
+    budgets = (budget, 2 * budget)
+    runs: dict[tuple[str, float], list[dict[str, Any]]] = {(m, b): [] for m in COMPUTE_MODES for b in budgets}
     for _ in range(repeats):
         for mode, team in COMPUTE_MODES.items():
-            runs[mode].append(one_run("br_td3-d", n_envs, budget, fused=True, team=team))
-            print(f"  ran {mode:<26} {runs[mode][-1]['wall']:7.1f} s", flush=True)
+            for b in budgets:
+                runs[(mode, b)].append(one_run("br_td3-d", n_envs, b, fused=True, team=team))
+                print(f"  ran {mode:<26} budget {b:<5g} {runs[(mode, b)][-1]['wall']:7.1f} s", flush=True)
     cores = compute.usable_cores()
-    print(f"\nOne br-TD3-d protocol run at budget {budget:g} ({round(1e6 * budget):,} timesteps), {n_envs} worlds, "
-          f"{cores} cores ({compute.idle_cores()} idle by the load average now), torch {th.__version__}, median of "
-          f"{repeats}; 'auto' picks {compute.auto_threads()} thread(s) in the team's process, "
-          f"{compute.auto_threads(3)} per worker of 3:")
+    print(f"\nOne br-TD3-d protocol run at budgets {budget:g} and {2 * budget:g} ({round(1e6 * budget):,} and "
+          f"{round(2e6 * budget):,} timesteps), {n_envs} worlds, {cores} cores ({compute.idle_cores()} idle by the "
+          f"load average now), torch {th.__version__}, median of {repeats}; 'auto' picks {compute.auto_threads()} "
+          f"thread(s) in the team's process, {compute.auto_threads(3)} per worker of 3:")
     print(f"{'mode':<27} {'wall s':>7} {'collect':>8} {'gradient':>9} {'eval':>6} {'x 1 thread':>10} "
-          f"{'full run s':>10} {'actors = baseline':>18}")
-    base = statistics.median(r["wall"] for r in runs["1 thread (baseline)"])
-    base_actors = runs["1 thread (baseline)"][0]["actors"]
-    for mode, rs in runs.items():
-        wall = statistics.median(r["wall"] for r in rs)
-        same = all(r["actors"] == base_actors for r in rs)
-        print(f"{mode:<27} {wall:7.1f} {statistics.median(r['collection'] for r in rs):8.1f} "
-              f"{statistics.median(r['gradient'] for r in rs):9.1f} {statistics.median(r['evaluation'] for r in rs):6.1f} "
-              f"{base / wall:10.2f} {wall / budget:10.0f} {same!s:>18}")
-    best = min(runs, key=lambda m: statistics.median(r["wall"] for r in runs[m]))
-    full = statistics.median(r["wall"] for r in runs[best]) / budget
-    print(f"Fastest here: {best} (~{full:.0f} s per full run, x 1 / budget; target of issue 26: <= 90 s on 2 "
-          f"idle cores). The load average of the machine is on the record's second line.")
+          f"{'wall 2x':>8} {'fixed s':>8} {'full run s':>10} {'actors = baseline':>18}")
+
+    def med(mode: str, b: float, key: str = "wall") -> float:
+        return statistics.median(r[key] for r in runs[(mode, b)])
+
+    base = med("1 thread (baseline)", budget)
+    base_actors = runs[("1 thread (baseline)", budget)][0]["actors"]
+    full: dict[str, float] = {}
+    for mode in COMPUTE_MODES:
+        wall = med(mode, budget)
+        same = all(r["actors"] == base_actors for r in runs[(mode, budget)])
+        fixed, full[mode] = extrapolate(wall, med(mode, 2 * budget), budget)
+        print(f"{mode:<27} {wall:7.1f} {med(mode, budget, 'collection'):8.1f} {med(mode, budget, 'gradient'):9.1f} "
+              f"{med(mode, budget, 'evaluation'):6.1f} {base / wall:10.2f} {med(mode, 2 * budget):8.1f} {fixed:8.1f} "
+              f"{full[mode]:10.0f} {same!s:>18}")
+    best = min(full, key=full.__getitem__)
+    print(f"Fastest here for a full run: {best} (~{full[best]:.0f} s: fixed s + (wall 2x - wall s) / budget; target "
+          f"of issue 26: <= 90 s on 2 idle cores). The load average of the machine is on the record's second line.")
 
 
 def main() -> None:
