@@ -111,8 +111,9 @@ def one_run(label: str, n_envs: int, budget: float, fused: bool, seed: int = 0,
     for learner in result.model.agents.values():
         for value in learner.policy.actor.state_dict().values():
             digest.update(value.numpy().tobytes())
+    threads = getattr(result.model, "_auto_threads", None)  # what threads="auto" chose for this learn()
     result.model.close()
-    return {"wall": wall, "gradient": split.gradient, "evaluation": split.evaluation,
+    return {"wall": wall, "auto_threads": threads, "gradient": split.gradient, "evaluation": split.evaluation,
             "collection": wall - split.gradient - split.evaluation, "evaluations": n_evals, "grad_steps": steps,
             "actors": digest.hexdigest()[:16]}
 
@@ -151,9 +152,9 @@ def compare_compute(budget: float, repeats: int, n_envs: int = 50) -> None:
                 print(f"  ran {mode:<26} budget {b:<5g} {runs[(mode, b)][-1]['wall']:7.1f} s", flush=True)
     cores = compute.usable_cores()
     print(f"\nOne br-TD3-d protocol run at budgets {budget:g} and {2 * budget:g} ({round(1e6 * budget):,} and "
-          f"{round(2e6 * budget):,} timesteps), {n_envs} worlds, {cores} cores ({compute.idle_cores()} idle by the "
-          f"load average now), torch {th.__version__}, median of {repeats}; 'auto' picks {compute.auto_threads()} "
-          f"thread(s) in the team's process, {compute.auto_threads(3)} per worker of 3:")
+          f"{round(2e6 * budget):,} timesteps), {n_envs} worlds, {cores} cores, torch {th.__version__}, median of "
+          f"{repeats}; 'auto' chose its threads in the team's process as "
+          f"listed below the table (workers choose their own share at their start):")
     print(f"{'mode':<27} {'wall s':>7} {'collect':>8} {'gradient':>9} {'eval':>6} {'x 1 thread':>10} "
           f"{'wall 2x':>8} {'fixed s':>8} {'full run s':>10} {'actors = baseline':>18}")
 
@@ -170,6 +171,10 @@ def compare_compute(budget: float, repeats: int, n_envs: int = 50) -> None:
         print(f"{mode:<27} {wall:7.1f} {med(mode, budget, 'collection'):8.1f} {med(mode, budget, 'gradient'):9.1f} "
               f"{med(mode, budget, 'evaluation'):6.1f} {base / wall:10.2f} {med(mode, 2 * budget):8.1f} {fixed:8.1f} "
               f"{full[mode]:10.0f} {same!s:>18}")
+    for mode in COMPUTE_MODES:
+        chosen = sorted({r["auto_threads"] for b in budgets for r in runs[(mode, b)] if r["auto_threads"] is not None})
+        if chosen:
+            print(f"  {mode}: 'auto' chose {' or '.join(map(str, chosen))} thread(s)")
     best = min(full, key=full.__getitem__)
     print(f"Fastest here for a full run: {best} (~{full[best]:.0f} s: fixed s + (wall 2x - wall s) / budget; target "
           f"of issue 26: <= 90 s on 2 idle cores). The load average of the machine is on the record's second line.")
