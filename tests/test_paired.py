@@ -14,7 +14,14 @@ from scipy import stats as scipy_stats
 import envs
 from sb3_br.common.callbacks import TeamEvalCallback
 from sb3_br.common.evaluation import RandomTeam, evaluate_team, evaluate_team_spread, world_seeds
-from sb3_br.zoo.paired import NO_DIFFERENCE, detectable_difference, paired_difference, paired_section
+from sb3_br.zoo.paired import (
+    MIN_RANK_SEEDS,
+    NO_DIFFERENCE,
+    TOO_FEW,
+    detectable_difference,
+    paired_difference,
+    paired_section,
+)
 from sb3_br.zoo.run_summary import RunSummary, area_under_curve, summary_from_evaluations
 from sb3_br.zoo.study import load_study
 from sb3_br.zoo.utils import ZooError
@@ -62,8 +69,26 @@ def test_pairing_uses_the_shared_seeds_only_and_is_seeded() -> None:
     variant = {1: 0.5, 2: 0.6, 3: 0.9}
     diff = paired_difference(variant, reference, reps=REPS)
     assert diff is not None and diff.n == 2 and diff.mean == pytest.approx(0.3)
+    # Both seeds ahead: the interval excludes 0, but two seeds rank nothing.
+    assert diff.low > 0 and not diff.measurable and diff.text().startswith(TOO_FEW)
     assert paired_difference(variant, reference, reps=REPS) == diff
     assert paired_difference({5: 1.0}, reference) is None
+
+
+def test_too_few_seeds_are_never_ranked() -> None:
+    """With no true difference, n seeds all share a sign with probability 2^(1-n), and then the
+    bootstrap interval excludes 0: at 2-4 seeds that is no test at all, so nothing is ranked below
+    MIN_RANK_SEEDS; from there on the false-ranking rate stays near the nominal 5%."""
+    rng = np.random.default_rng(3)
+    for n in range(2, MIN_RANK_SEEDS):
+        diffs = [paired_difference(dict(enumerate(rng.normal(0, 1, n))), dict.fromkeys(range(n), 0.0), reps=400)
+                 for _ in range(100)]
+        assert sum(d.low > 0 or d.high < 0 for d in diffs) > 5  # the bare interval would rank many
+        assert not any(d.measurable for d in diffs) and all(d.text().startswith(TOO_FEW) for d in diffs)
+    n = 10
+    false = sum(paired_difference(dict(enumerate(rng.normal(0, 1, n))), dict.fromkeys(range(n), 0.0), reps=400).measurable
+                for _ in range(200))
+    assert false <= 0.12 * 200  # nominal 5%; the percentile bootstrap runs a little anti-conservative
 
 
 def test_detectable_difference_by_hand() -> None:

@@ -26,6 +26,11 @@ PAIRED_SEED = 0
 CONFIDENCE = 0.95
 POWER = 0.8
 NO_DIFFERENCE = "no measurable difference"
+# Below this many shared seeds no pair is ranked: with no true difference, a bootstrap interval over
+# n seeds excludes 0 at least whenever all n differences share a sign, which happens with probability
+# 2^(1-n) (50% at 2 seeds, 25% at 3, 12.5% at 4; 6% at 5).
+MIN_RANK_SEEDS = 5
+TOO_FEW = "too few seeds to rank"
 
 Metric = Callable[[RunSummary], "float | None"]
 
@@ -52,13 +57,16 @@ class PairedDifference:
 
     @property
     def measurable(self) -> bool:
-        """Whether the interval excludes 0: only then may a report rank the two."""
-        return not (self.low <= 0.0 <= self.high)
+        """Whether the two may be ranked: at least :data:`MIN_RANK_SEEDS` seeds and an interval that excludes 0."""
+        return self.n >= MIN_RANK_SEEDS and not (self.low <= 0.0 <= self.high)
 
     def text(self, digits: int = 3) -> str:
-        """``+0.052 [+0.011, +0.093], 8/10 ahead``, or the same behind ``no measurable difference``."""
+        """``+0.052 [+0.011, +0.093], 8/10 ahead``, or the same behind ``no measurable difference`` (or,
+        under :data:`MIN_RANK_SEEDS` seeds, behind ``too few seeds to rank``)."""
         core = (f"{_signed(self.mean, digits)} [{_signed(self.low, digits)}, {_signed(self.high, digits)}], "
                 f"{self.ahead}/{self.n} ahead")
+        if self.n < MIN_RANK_SEEDS:
+            return f"{TOO_FEW} ({core})"
         return core if self.measurable else f"{NO_DIFFERENCE} ({core})"
 
 
@@ -149,7 +157,9 @@ def paired_section(runs: Sequence[RunSummary], reference: str, variants: Sequenc
         f"Each cell: the variant minus {titles.get(reference, reference)} on the same seeds (same training and "
         f"evaluation worlds): mean difference [{CONFIDENCE:.0%} paired-bootstrap interval over seeds, {reps} reps, "
         f"seed {seed}], and the seeds where the variant is ahead. '{NO_DIFFERENCE}': the interval contains 0, so "
-        f"the two are not ranked. Final numbers: {final}; AUC: the area under the curve over every evaluation "
+        f"the two are not ranked; '{TOO_FEW}': fewer than {MIN_RANK_SEEDS} shared seeds, too few for the "
+        f"interval to mean what it says (with no difference at all, n seeds all agree in sign with "
+        f"probability 2^(1-n)). Final numbers: {final}; AUC: the area under the curve over every evaluation "
         "point, divided by the run length. detectable: the smallest difference in final success (in the first "
         f"return where the world reports no success) that these seeds detect with {POWER:.0%} power at α = "
         f"{1 - CONFIDENCE:.2f}, from the observed spread of the paired differences.",
