@@ -162,11 +162,11 @@ def compare_compute(budget: float, repeats: int, n_envs: int = 50) -> None:
         return statistics.median(r[key] for r in runs[(mode, b)])
 
     base = med("1 thread (baseline)", budget)
-    base_actors = runs[("1 thread (baseline)", budget)][0]["actors"]
+    base_actors = {b: runs[("1 thread (baseline)", b)][0]["actors"] for b in budgets}
     full: dict[str, float] = {}
     for mode in COMPUTE_MODES:
         wall = med(mode, budget)
-        same = all(r["actors"] == base_actors for r in runs[(mode, budget)])
+        same = all(r["actors"] == base_actors[b] for b in budgets for r in runs[(mode, b)])  # each at its budget
         fixed, full[mode] = extrapolate(wall, med(mode, 2 * budget), budget)
         print(f"{mode:<27} {wall:7.1f} {med(mode, budget, 'collection'):8.1f} {med(mode, budget, 'gradient'):9.1f} "
               f"{med(mode, budget, 'evaluation'):6.1f} {base / wall:10.2f} {med(mode, 2 * budget):8.1f} {fixed:8.1f} "

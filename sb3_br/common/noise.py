@@ -1,5 +1,5 @@
 """Exploration noise of a team's learners: an algorithm's default, one process per world, each
-agent's draws from its own random stream."""
+agent's draws from its own random stream, and the clip of a noisy action back into [-1, 1]."""
 
 from __future__ import annotations
 
