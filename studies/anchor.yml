@@ -2,8 +2,11 @@
 # benchmark's 3-agent setting (zoo entry Collection3-v0), 10 seeds, with the br heads' loss
 # -Q_int,1 + λ·mean‖π_br(s_i, a_i) − a_-i‖² for λ in {0 (the paper), 1, 10, 100} and "bc" (behaviour
 # cloning alone); ITD3 and MADDPG as references. Every variant is compared with br_td3-d (λ = 0)
-# seed by seed. Stage 2 (the best λ with br_leader_gradient: false and with br_target: stored, then
-# the best variants on the easy and spread settings and on br-SAC-d) is added once stage 1 decides.
+# seed by seed. Stage 1b: the best λ of stage 1 so far (100: the closest to br-TD3-d's interval
+# excluding 0, 9 of 10 seeds ahead; "bc" trailed on its first seeds) with br_leader_gradient: false
+# (the actor treats the predicted teammates as fixed) and with br_target: stored (the critic's target
+# reads the teammates' stored next actions). Stage 2 (the best variants on the easy and spread
+# settings and on br-SAC-d) is added once stage 1 decides.
 #
 #   sb3-br study --config studies/anchor.yml --records docs/results/anchor --n-jobs 2
 name: anchor
@@ -24,5 +27,7 @@ variants:
   - {name: br_td3-d.anchor=1, algo: br_td3-d, hyperparams: {br_anchor: 1}}
   - {name: br_td3-d.anchor=100, algo: br_td3-d, hyperparams: {br_anchor: 100}}
   - {name: br_td3-d.anchor=bc, algo: br_td3-d, hyperparams: {br_anchor: bc}}
+  - {name: br_td3-d.anchor=100.leader=off, algo: br_td3-d, hyperparams: {br_anchor: 100, br_leader_gradient: false}}
+  - {name: br_td3-d.anchor=100.target=stored, algo: br_td3-d, hyperparams: {br_anchor: 100, br_target: stored}}
   - {name: itd3, algo: itd3}
   - {name: maddpg, algo: maddpg}
