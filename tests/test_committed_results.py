@@ -48,7 +48,7 @@ def test_study_reports_are_regenerated_from_the_committed_records(config, tmp_pa
 
 
 # The studies rerun with the evaluation sized to rank algorithms: every record of theirs must carry it.
-RANKING_STUDIES = ("ablation", "benchmark", "consensus", "anchor")
+RANKING_STUDIES = ("ablation", "benchmark", "consensus", "anchor", "anchor2")
 MIN_EVAL_EPISODES, MIN_FINAL_EPISODES = 50, 200
 
 

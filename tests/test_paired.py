@@ -136,6 +136,19 @@ def test_paired_section_lists_every_variant_against_the_reference() -> None:
     assert "go undetected with these seeds" in text
 
 
+def test_a_variant_paired_with_its_own_reference_gets_its_own_section() -> None:
+    """An anchored br-SAC-d is compared with br-SAC-d, not with the study's br-TD3-d reference."""
+    runs = [_summary("ref", s, 0.1 + 0.01 * s) for s in range(6)]
+    runs += [_summary("sac", s, 0.5 + 0.01 * s) for s in range(6)]
+    runs += [_summary("sac.anchor", s, 0.6 + 0.01 * s) for s in range(6)]
+    text = paired_section(runs, "ref", ["ref", "sac", "sac.anchor"], ["s"], reps=REPS,
+                          reference_of={"sac.anchor": "sac"})
+    first, second = text.split("## Paired with sac")
+    assert "## Paired with ref" in first and "| sac | +0.400 [+0.400, +0.400], 6/6 ahead" in first
+    assert "sac.anchor" not in first  # only in its own reference's section
+    assert "| sac.anchor | +0.100 [+0.100, +0.100], 6/6 ahead" in second
+
+
 def test_area_under_curve_by_hand() -> None:
     """Curve 0 at t=100, 1 at t=300, run of 400: held 0 on [0, 100], ramp to 1 on [100, 300] (area
     100), held 1 on [300, 400] (area 100): (0 + 100 + 100) / 400 = 0.5."""
@@ -233,6 +246,19 @@ def test_study_evaluation_keys_reference_and_their_errors(tmp_path: pathlib.Path
         load_study(_study_file(tmp_path, reference="c"))
     with pytest.raises(ZooError, match="'eval_worlds' is given twice"):
         load_study(_study_file(tmp_path, eval_worlds=5, hyperparams={"eval_worlds": 5}))
+
+
+def test_paired_with_names_another_variant(tmp_path: pathlib.Path) -> None:
+    variants = [{"name": "a", "algo": "br_td3-d"}, {"name": "b", "algo": "br_sac-d"},
+                {"name": "c", "algo": "br_sac-d", "paired_with": "b", "hyperparams": {"br_anchor": 100}}]
+    study = load_study(_study_file(tmp_path, variants=variants))
+    assert [v.paired_with for v in study.variants] == ["", "", "b"]
+    variants[2]["paired_with"] = "z"
+    with pytest.raises(ZooError, match=r"variants\[2\] \(c\): 'paired_with' must name one of the variants \(a, b, c\), got 'z'"):
+        load_study(_study_file(tmp_path, variants=variants))
+    variants[2]["paired_with"] = "c"
+    with pytest.raises(ZooError, match=r"\(c\): 'paired_with' must name another variant, got 'c'"):
+        load_study(_study_file(tmp_path, variants=variants))
 
 
 def test_study_variants_flag_names_an_unknown_variant(tmp_path: pathlib.Path) -> None:

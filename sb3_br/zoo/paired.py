@@ -137,7 +137,8 @@ SUMMARY_METRICS: dict[str, tuple[Metric, int]] = {
 
 def paired_section(runs: Sequence[RunSummary], reference: str, variants: Sequence[str], settings: Sequence[str],
                    no_success: Sequence[str] = (), metrics: Mapping[str, tuple[Metric, int]] | None = None,
-                   titles: Mapping[str, str] | None = None, reps: int = PAIRED_REPS, seed: int = PAIRED_SEED) -> str:
+                   titles: Mapping[str, str] | None = None, reps: int = PAIRED_REPS, seed: int = PAIRED_SEED,
+                   reference_of: Mapping[str, str] | None = None) -> str:
     """Markdown: per setting, every variant minus ``reference`` on each metric, paired by seed, and what
     the seeds could detect.
 
@@ -145,9 +146,12 @@ def paired_section(runs: Sequence[RunSummary], reference: str, variants: Sequenc
     :param no_success: settings whose env reports no success: their success metrics are '—'
     :param metrics: name -> (value of a run, digits); default :data:`SUMMARY_METRICS`
     :param titles: variant -> the name to print
+    :param reference_of: variant -> the variant it is paired with instead of ``reference`` (e.g. an
+        anchored br-SAC-d with br-SAC-d); each such reference gets its own section after the first
     """
     metrics = SUMMARY_METRICS if metrics is None else metrics
     titles = titles or {}
+    reference_of = dict(reference_of or {})
     episodes = sorted({s.final_episodes for s in runs})
     final = ("the final model's evaluation of " + "/".join(map(str, episodes)) + " episodes"
              if all(e > 0 for e in episodes) else "the last evaluations (no final evaluation in some records)")
@@ -165,6 +169,22 @@ def paired_section(runs: Sequence[RunSummary], reference: str, variants: Sequenc
         f"{1 - CONFIDENCE:.2f}, from the observed spread of the paired differences.",
         "",
     ]
+    lines += _paired_settings(runs, reference, [v for v in variants if v not in reference_of], settings, no_success,
+                              metrics, titles, reps, seed)
+    for other in dict.fromkeys(reference_of[v] for v in variants if v in reference_of):
+        members = [v for v in variants if reference_of.get(v) == other]
+        lines += [f"## Paired with {titles.get(other, other)}", "",
+                  f"As above, with {titles.get(other, other)} as the reference of "
+                  + ", ".join(titles.get(v, v) for v in members) + ".", ""]
+        lines += _paired_settings(runs, other, members, settings, no_success, metrics, titles, reps, seed)
+    return "\n".join(lines)
+
+
+def _paired_settings(runs: Sequence[RunSummary], reference: str, variants: Sequence[str], settings: Sequence[str],
+                     no_success: Sequence[str], metrics: Mapping[str, tuple[Metric, int]], titles: Mapping[str, str],
+                     reps: int, seed: int) -> list[str]:
+    """The per-setting tables of one reference (:func:`paired_section`)."""
+    lines: list[str] = []
     for setting in settings:
         mine = [s for s in runs if s.setting == setting]
         ref_runs = [s for s in mine if s.label == reference]
@@ -194,4 +214,4 @@ def paired_section(runs: Sequence[RunSummary], reference: str, variants: Sequenc
             lines += ["", f"In {setting}, differences in {unit} smaller than about {np.median(detectables):.3g} "
                           "(the median detectable difference of the rows) go undetected with these seeds."]
         lines.append("")
-    return "\n".join(lines)
+    return lines

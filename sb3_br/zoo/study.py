@@ -16,7 +16,8 @@ of Table 1 -- ``br_td3-d``, ``maddpg``, ... -- with optional overrides that chan
                                 # is copied in instead of training that cell again (adopt_reused_records)
     hyperparams: {}             # optional: over every cell
     reference: br_td3-d         # optional: the variant every other is compared with, seed by seed
-                                # (zoo/paired.py; default: the first variant)
+                                # (zoo/paired.py; default: the first variant); a variant's own
+                                # 'paired_with: br_sac-d' compares it with that variant instead
     bootstrap_reps: 2000        # optional, 'report: benchmark' only: rliable's bootstrap replications
                                 # (default stats.BOOTSTRAP_REPS; a test's tiny study needs fewer)
     eval_episodes: 50           # optional: greedy episodes per evaluation point (default: each entry's)
@@ -80,7 +81,7 @@ STUDY_KEYS = ("name", "description", "report", "seeds", "budget", "n_envs", "hyp
               "reference", "bootstrap_reps", "settings", "variants", *(EVALUATION_KEYS := ("eval_episodes", "eval_worlds",
                                                                           "final_eval_episodes")))
 SETTING_KEYS = ("name", "description", "env", "env_kwargs", "eval_env_kwargs", "hyperparams")
-VARIANT_KEYS = ("name", "description", "algo", "hyperparams", "env_kwargs", "eval_env_kwargs")
+VARIANT_KEYS = ("name", "description", "algo", "hyperparams", "env_kwargs", "eval_env_kwargs", "paired_with")
 # Hyperparameters a study sets in its own way: the budget scales n_timesteps, n_envs is one key,
 # env kwargs are merged (a hyperparams 'env_kwargs' would replace the entry's whole mapping).
 STUDY_OWNED = {"n_timesteps": "budget", "n_envs": "n_envs", "env_kwargs": "env_kwargs",
@@ -114,6 +115,7 @@ class StudyVariant:
     eval_env_kwargs: dict[str, Any] = field(default_factory=dict)
     where: str = "variants"
     base: str = ""  # the column label it varies ('algo'), e.g. br_td3-d
+    paired_with: str = ""  # the variant its paired comparison subtracts ('' : the study's reference)
 
 
 @dataclass
@@ -239,13 +241,20 @@ def load_study(path: str | pathlib.Path) -> Study:
             if key in hyperparams and hyperparams[key] != value:
                 raise ZooError(f"{at}: hyperparams: {key!r} is {value!r} in column {label!r}; choose another column")
         title = base.title if variant_name == base.label else variant_name
+        paired_with = entry.get("paired_with", "")
+        if not isinstance(paired_with, str) or paired_with == variant_name:
+            raise ZooError(f"{at}: 'paired_with' must name another variant, got {paired_with!r}")
         variants.append(StudyVariant(variant_name, Column(variant_name, base.algo, title, dict(base.params)),
                                      hyperparams, _mapping(entry, "env_kwargs", at),
-                                     _mapping(entry, "eval_env_kwargs", at), at, base.label))
+                                     _mapping(entry, "eval_env_kwargs", at), at, base.label, paired_with))
     for kind, names in (("settings", [s.name for s in settings]), ("variants", [v.name for v in variants])):
         twice = sorted({n for n in names if names.count(n) > 1})
         if twice:
             raise ZooError(f"{where}: {kind}: name {twice[0]!r} is used twice")
+    for v in variants:
+        if v.paired_with and v.paired_with not in [w.name for w in variants]:
+            raise ZooError(f"{v.where}: 'paired_with' must name one of the variants "
+                           f"({', '.join(w.name for w in variants)}), got {v.paired_with!r}")
     reference = data.get("reference", variants[0].name)
     if reference not in [v.name for v in variants]:
         raise ZooError(f"{where}: 'reference' must name one of the variants ({', '.join(v.name for v in variants)}), "
@@ -506,8 +515,9 @@ def paired_report(study: Study, records: Mapping[int, Record], no_success: Colle
         teams = list(dict.fromkeys(t for r in runs for t in team_returns(r)))
         metrics = {"final success": SUMMARY_METRICS["final success"],
                    **{f"{t} return": ((lambda s, t=t: team_returns(s).get(t)), 2) for t in teams}}
+    reference_of = {v.name: v.paired_with for v in study.variants if v.paired_with and v.paired_with != study.reference}
     return paired_section(runs, study.reference, [v.name for v in study.variants], [s.name for s in study.settings],
-                          no_success=sorted(no_success), metrics=metrics, titles=titles)
+                          no_success=sorted(no_success), metrics=metrics, titles=titles, reference_of=reference_of)
 
 
 def diagnostics_table(study: Study, records: Mapping[int, Record]) -> str:
