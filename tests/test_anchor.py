@@ -234,6 +234,26 @@ def test_diagnostics_are_logged_every_round_per_agent():
         assert f"train/agent_0/{name}" in keys, name
 
 
+@pytest.mark.parametrize("team_cls", [BRTD3, BRSAC])
+def test_diagnostics_off_log_none_and_train_the_same_numbers(team_cls):
+    """br_diagnostics=False skips them: no diagnostic key, and the very parameters of a run with them
+    (they draw nothing and move nothing), the saved option restored."""
+    def run(**kwargs):
+        team = team_cls("MlpPolicy", make_env("single"), seed=0, **TINY, **kwargs)
+        team.learn(60)
+        return team
+
+    on, off = run(), run(br_diagnostics=False)
+    assert "train/agent_0/br_error" in on.logger.name_to_value
+    assert not any(k.endswith(("/br_error", "/cost_rate", "/native_grad_share")) for k in off.logger.name_to_value)
+    assert "train/agent_0/critic_loss" in off.logger.name_to_value  # the round itself is still logged
+    for name in on.agent_names:
+        assert_equal_parameters(on.agents[name].policy, off.agents[name].policy)
+        assert off.agents[name].br_diagnostics is False
+    assert algo_parameters(team_cls)["br_diagnostics"](False) is None
+    assert algo_parameters(team_cls)["br_diagnostics"]("off") is not None
+
+
 @pytest.mark.parametrize("value", [-1, float("nan"), "BC", True, None])
 def test_bad_anchor_is_refused_in_one_line(value):
     with pytest.raises(ValueError, match="br_anchor must be a finite number >= 0 or 'bc'"):
@@ -243,6 +263,7 @@ def test_bad_anchor_is_refused_in_one_line(value):
 @pytest.mark.parametrize(("kwargs", "message"), [
     ({"br_target": "teammates"}, "br_target must be one of"),
     ({"br_leader_gradient": "no"}, "br_leader_gradient must be True or False"),
+    ({"br_diagnostics": 1}, "br_diagnostics must be True or False"),
     ({"br_anchor": 1.0, "use_best_response": False}, "br_anchor changes the best response"),
     ({"br_leader_gradient": False, "use_best_response": False}, "br_leader_gradient changes the best response"),
 ])

@@ -158,7 +158,7 @@ class BRSACLearner(BRLearnerMixin, SAC):
                 polyak_update_all(sources, targets, self.tau)
 
         self._n_updates += gradient_steps
-        if gradient_steps > 0:
+        if gradient_steps > 0 and self.br_diagnostics:
             self.log_diagnostics(data, losses)
         self._record_losses(losses)
 
@@ -185,6 +185,8 @@ class BRSAC(BRTeam):
         ``docs/algorithms.md``, "Anchored best response")
     :param br_leader_gradient: the actor's gradient through π_br's input (default True: the paper's)
     :param br_target: ``"br"`` (default, Eq. 16) or ``"stored"``: where the task target's ``a_-i'`` comes from
+    :param br_diagnostics: log the training diagnostics every round (default True; ``docs/algorithms.md``,
+        "Diagnostics"): False saves their cost (8-9% of a round of 4 gradient steps), same numbers
 
     Other arguments: see :class:`~sb3_br.common.team.TeamAlgorithm` and SB3's ``SAC``.
     """

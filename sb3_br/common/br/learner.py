@@ -119,6 +119,8 @@ class BRLearnerMixin:
         next actions, the joint action of the agent's next row of the same world. Where no such row
         is known (an episode end, the newest row, a row packed from other worlds by agents that
         left early, a batch handed in without its rows), π_br†'s prediction stands in
+    :param br_diagnostics: log :meth:`log_diagnostics` every round (default True); False skips them
+        (they draw nothing and move no parameter, so the numbers are the same; a test checks it)
 
     Defaults that differ from SB3's are :attr:`default_kwargs`: (64, 64) hidden layers (Table A3)
     and the fused networks (``policy_kwargs={"fused": True}``; ``False`` gives SB3's separate
@@ -130,6 +132,7 @@ class BRLearnerMixin:
     br_anchor: float | str = 0.0
     br_leader_gradient: bool = True
     br_target_actions: str = "br"
+    br_diagnostics: bool = True
     # The algorithm's defaults where they differ from SB3's: the one place they are set (with_defaults).
     default_kwargs: ClassVar[dict[str, Any]] = {"policy_kwargs": {"net_arch": DEFAULT_NET_ARCH, "fused": True}}
 
@@ -149,6 +152,7 @@ class BRLearnerMixin:
         br_anchor: float | str = 0.0,
         br_leader_gradient: bool = True,
         br_target: str = "br",
+        br_diagnostics: bool = True,
         _init_setup_model: bool = True,
         **kwargs: Any,
     ) -> None:
@@ -157,8 +161,9 @@ class BRLearnerMixin:
         br_anchor = check_anchor(br_anchor)
         if br_target not in BR_TARGETS:
             raise ValueError(f"br_target must be one of {BR_TARGETS}, got {br_target!r}.")
-        if not isinstance(br_leader_gradient, (bool, np.bool_)):
-            raise ValueError(f"br_leader_gradient must be True or False, got {br_leader_gradient!r}.")
+        for key, flag in (("br_leader_gradient", br_leader_gradient), ("br_diagnostics", br_diagnostics)):
+            if not isinstance(flag, (bool, np.bool_)):
+                raise ValueError(f"{key} must be True or False, got {flag!r}.")
         if cost_estimate not in COST_ESTIMATES:
             raise ValueError(f"cost_estimate must be one of {COST_ESTIMATES}, got {cost_estimate!r}.")
         if kwargs.get("n_steps", 1) != 1:
@@ -178,6 +183,7 @@ class BRLearnerMixin:
         self.br_leader_gradient = bool(br_leader_gradient)
         # Not 'br_target': that name is the target network π_br† (_create_aliases).
         self.br_target_actions = br_target
+        self.br_diagnostics = bool(br_diagnostics)
         # The team's seam of the shared predictions (BRTeam._shared_predictions for this agent): never saved.
         self.shared_predictions: Any = None
         if _init_setup_model:
