@@ -226,6 +226,35 @@ def test_diagnostics_by_hand_on_a_fixed_batch(cls):
         assert th.equal(value, before[key]), key
 
 
+def test_cost_rate_counts_the_paper_min_estimates_costs_too():
+    """"paper_min"'s estimate is min(gap, 0) <= 0: cost_rate counts its nonzero entries, not positive ones."""
+    learner = make_learner(BRTD3Learner, cost_estimate="paper_min")
+    data = fixed_batch()
+    losses = LossLog()
+    learner.log_diagnostics(data, losses)
+    gap = data.rewards.mean(1) - data.rewards[:, 0]
+    expected = float((gap.clamp(max=0) != 0).float().mean())
+    assert expected > 0 and losses.means()["cost_rate"] == pytest.approx(expected)
+
+
+def test_next_joint_actions_with_observations_of_several_dimensions():
+    """The next row's observation is compared cell by cell whatever the observation's shape."""
+    from gymnasium import spaces
+
+    from sb3_br.common.br.buffers import JointReplayBuffer
+    from sb3_br.common.layout import AgentLayout
+
+    buffer = JointReplayBuffer(8, spaces.Box(-1, 1, (2, 3), np.float32), spaces.Box(-1, 1, (2,), np.float32),
+                               "cpu", n_envs=2, layout=AgentLayout((2, 2), 0))
+    obs = [np.full((2, 2, 3), float(t), np.float32) for t in range(4)]
+    for t in range(3):
+        buffer.add_row(obs[t], obs[t + 1], np.full((2, 4), 0.1 * t, np.float32), np.zeros((2, 2), np.float32),
+                       np.zeros(2, bool), np.zeros(2, bool))
+    actions, valid = buffer.next_joint_actions(np.array([0, 1, 2, 0]), np.array([0, 1, 0, 1]))
+    assert valid.shape == (4, 1) and valid.flatten().tolist() == [True, True, False, True]
+    th.testing.assert_close(actions[0], th.full((4,), 0.1))
+
+
 def test_diagnostics_are_logged_every_round_per_agent():
     team = BRTD3("MlpPolicy", make_env("single"), seed=0, **TINY)
     team.learn(60)
@@ -260,10 +289,17 @@ def test_bad_anchor_is_refused_in_one_line(value):
         check_anchor(value)
 
 
+def test_numpy_numbers_are_anchors_too():
+    assert check_anchor(np.int64(10)) == 10.0 and check_anchor(np.float32(0.5)) == 0.5
+    with pytest.raises(ValueError, match="br_anchor must be"):
+        check_anchor(np.bool_(True))
+
+
 @pytest.mark.parametrize(("kwargs", "message"), [
     ({"br_target": "teammates"}, "br_target must be one of"),
     ({"br_leader_gradient": "no"}, "br_leader_gradient must be True or False"),
     ({"br_diagnostics": 1}, "br_diagnostics must be True or False"),
+    ({"br_anchor": "bc", "br_consensus": 1.0}, "br_anchor='bc' trains the heads by behaviour cloning alone"),
     ({"br_anchor": 1.0, "use_best_response": False}, "br_anchor changes the best response"),
     ({"br_leader_gradient": False, "use_best_response": False}, "br_leader_gradient changes the best response"),
 ])

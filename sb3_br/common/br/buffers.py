@@ -107,7 +107,9 @@ class JointReplayBuffer(ReplayBuffer):
         slots, worlds = np.asarray(slots), np.asarray(worlds)
         following = (slots + 1) % self.buffer_size
         written = following != self.pos if self.full else following < self.pos
-        continues = np.all(self.observations[following, worlds] == self.next_observations[slots, worlds], axis=-1)
+        # One row per cell whatever the observation's shape (a flat one is already a row).
+        following_obs = self.observations[following, worlds].reshape(len(slots), -1)
+        continues = np.all(following_obs == self.next_observations[slots, worlds].reshape(len(slots), -1), axis=1)
         valid = written & (self.dones[slots, worlds] == 0) & continues
         return (self.to_torch(self.actions[following, worlds]),
                 th.as_tensor(valid.reshape(-1, 1), device=self.device))

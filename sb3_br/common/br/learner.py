@@ -45,7 +45,8 @@ def check_anchor(value: Any) -> float | str:
     """``br_anchor`` as a float >= 0, or ``"bc"``; a one-line ``ValueError`` otherwise."""
     if value == BR_ANCHOR_BC:
         return BR_ANCHOR_BC
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
+    if (isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating))
+            or not math.isfinite(value) or value < 0):
         raise ValueError(f"br_anchor must be a finite number >= 0 or {BR_ANCHOR_BC!r} (behaviour cloning alone), "
                          f"got {value!r}.")
     return float(value)
@@ -211,6 +212,9 @@ class BRLearnerMixin:
             )
         if self.br_consensus > 0 and not self.use_best_response:
             raise ValueError("br_consensus shares best-response predictions; it needs use_best_response=True.")
+        if self.br_anchor == BR_ANCHOR_BC and self.br_consensus > 0:
+            raise ValueError("br_anchor='bc' trains the heads by behaviour cloning alone, so br_consensus's term "
+                             "would be dropped: use a number for br_anchor, or br_consensus=0.")
         for key, off in (("br_anchor", self.br_anchor == 0), ("br_leader_gradient", self.br_leader_gradient)):
             if not off and not self.use_best_response:
                 raise ValueError(f"{key} changes the best response; it needs use_best_response=True.")
@@ -276,7 +280,8 @@ class BRLearnerMixin:
 
     def opponent_targets(self, data: ReplayBufferSamples, next_joint: th.Tensor) -> list[th.Tensor]:
         """Targets of the general-sum opponents' critics, ``y_j = r_j + γ(1-d) min_k Q_j,k^(i)†(s_i', a')``
-        with the task target's next joint action ``a' = (a_i', π_br†(s_i', a_i'))``; no entropy term."""
+        with the task target's next joint action ``a' = (a_i', a_-i')`` (``a_-i'`` from ``π_br†(s_i', a_i')``,
+        or the stored next actions with ``br_target="stored"``); no entropy term."""
         if self.opponent_critic_target is None:
             return []
         not_done = 1 - data.dones
@@ -424,13 +429,14 @@ class BRLearnerMixin:
         - ``br_saturation``: fraction of π_br's outputs beyond 0.95 of the bound
         - ``br_optimism``: mean ``Q_int,1(s, (π(s), π_br(s, π(s)))) − Q_int,1(s, (π(s), a_-i))``
         - ``native_grad_share``: ``mean ‖∇_a Q_nat,1(s, a)‖ / mean ‖∇_a Q_int,1(s, (a, a_-i))‖`` at ``a = π(s)``
-        - ``cost_rate``: fraction of the batch with ``ĉ_i > 0``
+        - ``cost_rate``: fraction of the batch with ``ĉ_i ≠ 0`` (``> 0`` with ``cost_estimate="max"``)
         """
         policy = self.policy  # type: ignore[attr-defined]
         obs = data.observations
         stored_own, stored_others = policy.own_action(data.actions), policy.others_action(data.actions)
         with th.no_grad():
-            losses.add("cost_rate", (self.agent_cost(data.rewards) > 0).float().mean())
+            # != 0, not > 0: "paper_min"'s estimate is <= 0 (the same count for "max"'s, which is >= 0).
+            losses.add("cost_rate", (self.agent_cost(data.rewards) != 0).float().mean())
             act = self.greedy_action(obs)
             if self.br is not None:
                 predicted = self.br(obs, stored_own)
