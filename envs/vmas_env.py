@@ -67,6 +67,30 @@ SUCCESS: dict[str, Callable[[Any], Any]] = {
 }
 
 
+def import_pyglet_for_rendering() -> None:
+    """Import pyglet so that it draws, in a process that has imported Sphinx too.
+
+    pyglet takes any process with ``sphinx`` in ``sys.modules`` for a build of its own docs and then
+    gives its abstract classes (every window fails with ``NotImplementedError: abstract``): a test
+    suite that collects a docs test, a notebook that imported Sphinx. Imported here first, with
+    ``sphinx`` out of sight for that moment, pyglet picks its real display classes (VMAS then
+    chooses EGL or a display as always). A pyglet that already took the doc mode, before it made
+    its display classes, is set back.
+    """
+    import sys
+
+    if "pyglet" not in sys.modules:
+        hidden = sys.modules.pop("sphinx", None)
+        try:
+            import pyglet  # noqa: F401
+        finally:
+            if hidden is not None:
+                sys.modules["sphinx"] = hidden
+    elif getattr(sys, "is_pyglet_doc_run", False) and "pyglet.canvas" not in sys.modules:
+        sys.is_pyglet_doc_run = False  # type: ignore[attr-defined]
+        sys.modules["pyglet"]._is_pyglet_doc_run = False
+
+
 def import_vmas() -> Any:
     """``import vmas``, or an ``ImportError`` naming the extra that installs it."""
     try:
@@ -432,6 +456,7 @@ class VmasVecEnv:
         ok = isinstance(index, numbers.Integral) and not isinstance(index, (bool, np.bool_))
         if not ok or not 0 <= index < self.num_envs:
             raise ValueError(f"index must be an integer in [0, {self.num_envs}), got {index!r}")
+        import_pyglet_for_rendering()
         try:
             frame = self._call(self._env.render, mode="rgb_array", env_index=int(index))
         except Exception as exc:  # pyglet without a display or EGL fails deep inside (NotImplementedError, ...)

@@ -5,6 +5,8 @@ Few worlds and few steps: a VMAS step costs a few milliseconds whatever the batc
 
 from __future__ import annotations
 
+import pathlib
+import subprocess
 import sys
 
 import numpy as np
@@ -200,3 +202,21 @@ def test_cuda_device_passes_through() -> None:
     model = BRTD3("MlpPolicy", vec, seed=0, device="cuda", learning_starts=64, batch_size=32, train_freq=4)
     model.learn(320)
     assert next(model.agents["agent_0"].actor.parameters()).device.type == "cuda"
+
+
+def test_pyglet_draws_in_a_process_that_imported_sphinx() -> None:
+    """pyglet takes a process with ``sphinx`` imported for its own doc build and gives abstract display
+    classes (every VMAS frame then fails): the adapter imports it with Sphinx out of sight, and sets a
+    pyglet that already took the doc mode back. Each case in a fresh interpreter (pyglet's choice is
+    made once per process)."""
+    probe = ("import sys, sphinx.application{pre}\n"
+             "from envs.vmas_env import import_pyglet_for_rendering\n"
+             "import_pyglet_for_rendering()\n"
+             "import pyglet.canvas, pyglet.canvas.base\n"
+             "assert 'sphinx' in sys.modules\n"
+             "print(pyglet.canvas.Display is not pyglet.canvas.base.Display)\n")
+    for pre in ("", "; import pyglet"):  # pyglet not yet imported; imported after Sphinx (doc mode)
+        done = subprocess.run([sys.executable, "-c", probe.format(pre=pre)], capture_output=True, text=True,
+                              timeout=120, cwd=pathlib.Path(__file__).resolve().parents[1])
+        assert done.returncode == 0, done.stderr
+        assert done.stdout.strip() == "True", (pre, done.stdout)

@@ -9,6 +9,7 @@ import pytest
 
 pytest.importorskip("vmas", reason="needs the 'vmas' extra: pip install 'sb3-br[vmas]'")
 
+from extras import skip_unless_vmas_can_render
 from team_helpers import assert_same_parameters, parameters_of
 
 import envs
@@ -56,13 +57,9 @@ def test_cli_train_and_enjoy_gif(tmp_path: Path, capsys: pytest.CaptureFixture[s
     run = tmp_path / "br_td3" / "VmasNavigation-v0_1"
     assert (run / "VmasNavigation-v0.zip").is_file()
     gif = tmp_path / "team.gif"
-    try:
-        main(["enjoy", "--algo", "br_td3", "--env", "VmasNavigation-v0", "-f", str(tmp_path), "-n", "10",
-              "--gif", str(gif)])  # fmt: skip
-    except RuntimeError as exc:  # VMAS renders through pyglet: EGL or a display (envs/vmas_env.py says which)
-        if "VMAS cannot render here" in str(exc):
-            pytest.skip(str(exc))
-        raise
+    skip_unless_vmas_can_render()
+    main(["enjoy", "--algo", "br_td3", "--env", "VmasNavigation-v0", "-f", str(tmp_path), "-n", "10",
+          "--gif", str(gif)])  # fmt: skip
     out = capsys.readouterr().out
     assert "Episode 1: length 10" in out and "Saved 11 frames" in out
     import imageio.v2 as imageio
