@@ -240,16 +240,20 @@ def test_bad_consensus_values_are_one_line():
 
 def test_sampler_draws_br_consensus_only_for_one_team():
     optuna = pytest.importorskip("optuna")
-    from sb3_br.zoo.hyperparams_opt import HYPERPARAMS_SAMPLER
+    from sb3_br.zoo.hyperparams_opt import HYPERPARAMS_SAMPLER, sample_consensus_params
 
     study = optuna.create_study(sampler=optuna.samplers.RandomSampler(seed=0))
     for algo in ("br_td3", "br_sac"):
         one = HYPERPARAMS_SAMPLER[algo](study.ask(), {"br_mode": "dyadic"})
-        assert one["br_consensus"] >= 0
+        assert ("br_consensus" in one) == (one["br_anchor"] != "bc")  # 'bc' has no consensus term to weigh
+        assert one.get("br_consensus", 0.0) >= 0
         several = HYPERPARAMS_SAMPLER[algo](study.ask(), {"teams": {"adversary_0": "a", "agent_0": "b"}})
         assert "br_consensus" not in several
         assert "br_consensus" not in HYPERPARAMS_SAMPLER[algo](study.ask())  # no config: as before
     assert "br_consensus" not in HYPERPARAMS_SAMPLER["maddpg"](study.ask(), {})
+    trial = optuna.trial.FixedTrial({"br_consensus": 0.1})
+    assert sample_consensus_params(trial, {}, 3, br_anchor=10.0) == {"br_consensus": 0.1}
+    assert sample_consensus_params(trial, {}, 3, br_anchor="bc") == {}
 
 
 

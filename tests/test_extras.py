@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import pathlib
+import re
 import subprocess
 import sys
 
@@ -32,8 +33,11 @@ def test_modules_of_a_missing_extra_skip_naming_it(tmp_path: pathlib.Path) -> No
                           cwd=ROOT, env=_blocked(tmp_path, "onnx", "ray"), capture_output=True, text=True, timeout=300)
     assert proc.returncode == 5, proc.stdout + proc.stderr  # 5: nothing collected, and no collection error
     assert "error" not in proc.stdout.lower()
-    assert "SKIPPED [1] tests/extras.py:17: needs the 'export' extra: pip install 'sb3-br[export]'" in proc.stdout
-    assert "SKIPPED [2] tests/extras.py:17: needs the 'ray' extra: pip install 'sb3-br[ray]'" in proc.stdout
+    # The skip is reported at need()'s line in tests/extras.py, whatever that line is.
+    assert re.search(r"SKIPPED \[1\] tests/extras.py:\d+: needs the 'export' extra: pip install 'sb3-br\[export\]'",
+                     proc.stdout), proc.stdout
+    assert re.search(r"SKIPPED \[2\] tests/extras.py:\d+: needs the 'ray' extra: pip install 'sb3-br\[ray\]'",
+                     proc.stdout), proc.stdout
 
 
 def test_export_without_onnx_is_one_line_naming_the_extra(tmp_path: pathlib.Path, capsys: pytest.CaptureFixture[str],

@@ -70,12 +70,14 @@ def one_team(hyperparams: Mapping[str, Any]) -> bool:
 
 
 def sample_consensus_params(trial: Any, hyperparams: Mapping[str, Any] | None,
-                            n_agents: int | None = None) -> dict[str, Any]:
+                            n_agents: int | None = None, br_anchor: Any = 0.0) -> dict[str, Any]:
     """``br_consensus`` (§6.2) for an entry of one team of at least 3 agents; nothing without the entry,
-    with several teams (whose opponents have other objectives to predict than agent i's teammates) or
+    with several teams (whose opponents have other objectives to predict than agent i's teammates),
     with ``n_agents`` < 3 (agent i's prediction of j has no teammate besides i and j to agree with:
-    λ would have no effect and warn every trial)."""
-    if hyperparams is None or not one_team(hyperparams) or (n_agents is not None and n_agents < 3):
+    λ would have no effect and warn every trial) or with the trial's ``br_anchor="bc"`` (the heads
+    learn by behaviour cloning alone: no consensus term to weigh, and the learner refuses one)."""
+    if (hyperparams is None or not one_team(hyperparams) or (n_agents is not None and n_agents < 3)
+            or br_anchor == "bc"):
         return {}
     return {"br_consensus": trial.suggest_categorical("br_consensus", BR_CONSENSUS)}
 
@@ -83,15 +85,15 @@ def sample_consensus_params(trial: Any, hyperparams: Mapping[str, Any] | None,
 def sample_br_td3_params(trial: Any, hyperparams: Mapping[str, Any] | None = None,
                          n_agents: int | None = None) -> dict[str, Any]:
     """Sampler for br-TD3 (``n_agents``: the entry's team size, for ``br_consensus``)."""
-    return {**sample_off_policy_params(trial), **sample_noise_params(trial), **sample_br_params(trial),
-            **sample_consensus_params(trial, hyperparams, n_agents)}
+    params = {**sample_off_policy_params(trial), **sample_noise_params(trial), **sample_br_params(trial)}  # the order of the draws
+    return {**params, **sample_consensus_params(trial, hyperparams, n_agents, params["br_anchor"])}
 
 
 def sample_br_sac_params(trial: Any, hyperparams: Mapping[str, Any] | None = None,
                          n_agents: int | None = None) -> dict[str, Any]:
     """Sampler for br-SAC (``n_agents``: the entry's team size, for ``br_consensus``)."""
-    return {**sample_off_policy_params(trial), **sample_entropy_params(trial), **sample_br_params(trial),
-            **sample_consensus_params(trial, hyperparams, n_agents)}
+    params = {**sample_off_policy_params(trial), **sample_entropy_params(trial), **sample_br_params(trial)}  # the order of the draws
+    return {**params, **sample_consensus_params(trial, hyperparams, n_agents, params["br_anchor"])}
 
 
 def sample_td3_like_params(trial: Any, hyperparams: Mapping[str, Any] | None = None,
