@@ -256,3 +256,38 @@ def test_the_shipped_study_files_plan_every_cell():
     else:  # the learner does not take the switches yet: the schema names the first one it refuses
         with pytest.raises(ZooError, match="unknown key 'use_native_critic'"):
             plan_study(ablation, opts)
+
+
+def test_plan_counts_recorded_reusable_and_left_cells_and_their_time(tmp_path: pathlib.Path, capsys):
+    """``study --plan`` trains and writes nothing; it counts each cell once (recorded, copied from a
+    reuse folder where the settings are identical, or left) and prices what is left at the median
+    wall of the variant's known runs, else of its column's variants there."""
+    (tmp_path / "reused").mkdir()
+    variants = [{"name": "br_td3-d", "algo": "br_td3-d"}, {"name": "itd3", "algo": "itd3"},
+                {"name": "br_td3-d.noise=0.3", "algo": "br_td3-d", "hyperparams": {"noise_std": 0.3}}]
+    path = _study(tmp_path, seeds=[0, 1, 2], variants=variants, reuse=["reused"])
+    study = load_study(path)
+    records = tmp_path / "records"
+    specs = {(s.column.label, s.seed): s
+             for s in plan_study(study, StudyOptions(config=str(path), out=str(tmp_path / "out"), records=str(records)))}
+
+    def write(folder: pathlib.Path, label: str, seed: int, wall: float, settings: object = None) -> None:
+        spec = specs[(label, seed)]
+        target = folder / "static" / label / f"seed_{seed}.json"
+        target.parent.mkdir(parents=True, exist_ok=True)
+        target.write_text(json.dumps({"settings": spec.stored_settings() if settings is None else settings,
+                                      "wall_time_s": wall}))
+
+    write(records, "br_td3-d", 0, 100.0)
+    write(tmp_path / "reused", "br_td3-d", 1, 300.0)  # the same settings: copied at the next run
+    write(tmp_path / "reused", "br_td3-d", 2, 900.0, settings={"other": "run"})  # another run: not counted
+    code, out, err = call_main(["study", "--config", str(path), "--records", str(records), "-f", str(tmp_path / "o"),
+                                "--plan", "--n-jobs", "2"], capsys)
+    assert code == 0, err
+    rows = {line.split(" | ")[1]: line.strip("| ").split(" | ") for line in out.splitlines() if line.startswith("| static")}
+    assert rows["br_td3-d"][2:] == ["3", "1", "1", "1", "200 s", "0.1 h"]
+    assert rows["itd3"][2:] == ["3", "0", "0", "3", "—", "—"]  # nothing known of ITD3 here
+    assert rows["br_td3-d.noise=0.3"][2:] == ["3", "0", "0", "3", "200 s", "0.2 h"]  # its column's runs
+    assert "To train: 7 cell(s), about 0.2 h of runs" in out and "(0.1 h on 2 job(s)" in out
+    assert "3 cell(s) of variants with no known run, not counted" in out
+    assert not (tmp_path / "o").exists() and not (records / "static" / "br_td3-d" / "seed_1.json").exists()

@@ -186,6 +186,8 @@ def _study_parser(sub: Any) -> None:
                    help="folder of the per-run records (default {folder}/records; committed: docs/results/{name})")
     p.add_argument("--n-jobs", type=int, default=1, help="runs in parallel (local processes)")
     p.add_argument("--report-only", action="store_true", help="train nothing: write the report from the records alone")
+    p.add_argument("--plan", action="store_true",
+                   help="train and write nothing: print the cells recorded, reusable and left, with the time left")
     p.add_argument("--seeds", nargs="+", type=int, default=None, help="seeds (default: the study's)")
     p.add_argument("--budget", type=float, default=None, help="scale factor on n_timesteps (default: the study's)")
     p.add_argument("--variants", nargs="+", default=None, metavar="NAME",
@@ -329,7 +331,8 @@ def _study(args: argparse.Namespace, argv: Sequence[str]) -> int:
 
     run_study(StudyOptions(config=args.config, out=args.folder, records=args.records, n_jobs=args.n_jobs,
                            report_only=args.report_only, seeds=args.seeds, budget=args.budget, device=args.device,
-                           backend=args.backend, ray_address=args.ray_address, variants=args.variants))
+                           backend=args.backend, ray_address=args.ray_address, variants=args.variants,
+                           plan=args.plan))
     return 0
 
 

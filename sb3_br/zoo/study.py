@@ -300,6 +300,7 @@ class StudyOptions:
     backend: str = "local"
     ray_address: str | None = None
     variants: list[str] | None = None
+    plan: bool = False
 
 
 def cell_config(study: Study, setting: StudySetting, variant: StudyVariant, budget: float) -> RunConfig:
@@ -355,6 +356,69 @@ def plan_study(study: Study, opts: StudyOptions) -> list[RunSpec]:
                 path = out / "runs" / setting.name / variant.name / f"seed_{seed}"
                 specs.append(RunSpec(variant.column, setting.name, seed, path, cfg, records, command="study"))
     return specs
+
+
+def reusable_record(spec: RunSpec, reuse: list[pathlib.Path]) -> pathlib.Path | None:
+    """The record in a ``reuse`` folder made with exactly ``spec``'s settings (:func:`adopt_reused_records`), or ``None``."""
+    wanted = spec.stored_settings()
+    for folder in reuse:
+        source = summary_path(folder, spec.setting, spec.column.label, spec.seed)
+        if source.is_file() and json.loads(source.read_text()).get("settings") == wanted:
+            return source
+    return None
+
+
+def plan_table(study: Study, specs: list[RunSpec], reuse: list[pathlib.Path], n_jobs: int = 1) -> str:
+    """``study --plan``: per setting and variant, the cells recorded, those a ``reuse`` folder holds
+    (copied at the next run), those left to train, and the time they would take at the median wall
+    time of the variant's known runs there (recorded or reusable), else of its runs in the other
+    settings, else of the runs there of the variants of its column (``algo``). Nothing runs and
+    nothing is written."""
+    rows = ["| setting | variant | cells | recorded | from reuse | to train | median wall | to train: time |",
+            "|---|---|---|---|---|---|---|---|"]
+    known: dict[tuple[str, str], list[pathlib.Path]] = {}
+    plan: list[tuple[str, str, int, int, int, int]] = []
+    for setting in study.settings:
+        for variant in study.variants:
+            mine = [sp for sp in specs if sp.setting == setting.name and sp.column.label == variant.name]
+            recorded = [sp.record_path for sp in mine if sp.record_path.is_file()]
+            reusable = [r for r in (reusable_record(sp, reuse) for sp in mine if not sp.record_path.is_file()) if r]
+            known[(setting.name, variant.name)] = recorded + reusable
+            plan.append((setting.name, variant.name, len(mine), len(recorded), len(reusable),
+                         len(mine) - len(recorded) - len(reusable)))
+    base = {v.name: v.base for v in study.variants}
+    total, unknown, left_all = 0.0, 0, 0
+    for setting, variant, cells, recorded, reusable, left in plan:
+        # Its own runs there; else its runs in other settings; else those of its column's variants there.
+        walls = (_walls(known[(setting, variant)])
+                 or _walls([p for (_, v), ps in known.items() if v == variant for p in ps])
+                 or _walls([p for (st, v), ps in known.items() if st == setting and base[v] == base[variant] for p in ps]))
+        wall = float(np.median(walls)) if walls else None
+        left_all += left
+        if left and wall is None:
+            unknown += left
+        total += left * (wall or 0.0)
+        time = f"{left * wall / 3600:.1f} h" if left and wall is not None else "—"
+        rows.append(f"| {setting} | {variant} | {cells} | {recorded} | {reusable} | {left} "
+                    f"| {'—' if wall is None else f'{wall:.0f} s'} | {time} |")
+    jobs = max(1, n_jobs)
+    summary = f"To train: {left_all} cell(s)"
+    if left_all > unknown:
+        summary += (f", about {total / 3600:.1f} h of runs at the median walls above"
+                    f" ({total / 3600 / jobs:.1f} h on {jobs} job(s), if they run as fast side by side)")
+    if unknown:
+        summary += f"; {unknown} cell(s) of variants with no known run, not counted"
+    return "\n".join([f"study {study.name}: plan (nothing runs, nothing is written)", "", *rows, "", summary + "."])
+
+
+def _walls(records: list[pathlib.Path]) -> list[float]:
+    """The wall times the records at ``records`` hold."""
+    walls = []
+    for path in records:
+        wall = json.loads(path.read_text()).get("wall_time_s")
+        if isinstance(wall, (int, float)):
+            walls.append(float(wall))
+    return walls
 
 
 def adopt_reused_records(specs: list[RunSpec], reuse: list[pathlib.Path]) -> int:
@@ -597,6 +661,9 @@ def run_study(opts: StudyOptions) -> dict[str, pathlib.Path]:
     specs = plan_study(study, opts)
     out, records_dir = output_folders(study, opts)
     budget = study.budget if opts.budget is None else opts.budget
+    if opts.plan:
+        print(plan_table(study, specs, study.reuse, opts.n_jobs))
+        return {}
     if study.reuse and not opts.report_only:
         adopted = adopt_reused_records(specs, study.reuse)
         if adopted:
