@@ -74,8 +74,10 @@ def import_pyglet_for_rendering() -> None:
     gives its abstract classes (every window fails with ``NotImplementedError: abstract``): a test
     suite that collects a docs test, a notebook that imported Sphinx. Imported here first, with
     ``sphinx`` out of sight for that moment, pyglet picks its real display classes (VMAS then
-    chooses EGL or a display as always). A pyglet that already took the doc mode, before it made
-    its display classes, is set back.
+    chooses EGL or a display as always). A bare ``import pyglet`` that already took the doc mode is
+    set back; once any of its submodules (``pyglet.gl``, ``pyglet.window``, ...) has loaded in that
+    mode, nothing can be, and this says so in one line (a ``RuntimeError``) instead of the
+    renderer's failure.
     """
     import sys
 
@@ -86,7 +88,11 @@ def import_pyglet_for_rendering() -> None:
         finally:
             if hidden is not None:
                 sys.modules["sphinx"] = hidden
-    elif getattr(sys, "is_pyglet_doc_run", False) and "pyglet.canvas" not in sys.modules:
+    elif getattr(sys, "is_pyglet_doc_run", False):
+        if any(name.startswith("pyglet.") for name in sys.modules):
+            raise RuntimeError("VMAS cannot render in this process: pyglet was imported after Sphinx and took "
+                               "the doc-build mode, in which it draws nothing; render before importing Sphinx, "
+                               "or in another process")
         sys.is_pyglet_doc_run = False  # type: ignore[attr-defined]
         sys.modules["pyglet"]._is_pyglet_doc_run = False
 

@@ -254,6 +254,15 @@ def test_sampler_draws_br_consensus_only_for_one_team():
     trial = optuna.trial.FixedTrial({"br_consensus": 0.1})
     assert sample_consensus_params(trial, {}, 3, br_anchor=10.0) == {"br_consensus": 0.1}
     assert sample_consensus_params(trial, {}, 3, br_anchor="bc") == {}
+    assert sample_consensus_params(trial, {"br_consensus": 1.0}, 3, br_anchor="bc") == {"br_consensus": 0.0}
+    # The whole sampler, with a trial that draws 'bc': no consensus, and the entry's own one switched off.
+    for algo in ("br_td3", "br_sac"):
+        drawn = study.ask()
+        HYPERPARAMS_SAMPLER[algo](drawn, {})
+        fixed = optuna.trial.FixedTrial({**drawn.params, "br_anchor": "bc", "br_consensus": 0.1})
+        assert "br_consensus" not in HYPERPARAMS_SAMPLER[algo](fixed, {"br_mode": "dyadic"}, 3)
+        fixed = optuna.trial.FixedTrial({**drawn.params, "br_anchor": "bc", "br_consensus": 0.1})
+        assert HYPERPARAMS_SAMPLER[algo](fixed, {"br_consensus": 1.0}, 3)["br_consensus"] == 0.0
 
 
 

@@ -261,6 +261,25 @@ def test_paired_with_names_another_variant(tmp_path: pathlib.Path) -> None:
         load_study(_study_file(tmp_path, variants=variants))
 
 
+def test_the_report_pairs_each_variant_with_its_paired_with(tmp_path: pathlib.Path) -> None:
+    """The study's paired report (study.paired_report) hands paired_with on: b.anchor is compared with
+    b in its own section, not with the reference a; and the reference itself may not have one."""
+    from sb3_br.zoo.reproduce import Record
+    from sb3_br.zoo.study import paired_report
+
+    variants = [{"name": "a", "algo": "br_td3-d"}, {"name": "b", "algo": "br_sac-d"},
+                {"name": "b.anchor", "algo": "br_sac-d", "paired_with": "b", "hyperparams": {"br_anchor": 100}}]
+    study = load_study(_study_file(tmp_path, variants=variants, seeds=list(range(6))))
+    runs = [_summary(label, seed, base + 0.01 * seed) for label, base in (("a", 0.1), ("b", 0.5), ("b.anchor", 0.6))
+            for seed in range(6)]
+    text = paired_report(study, {i: Record(tmp_path / f"{i}.json", run) for i, run in enumerate(runs)})
+    main, own = text.split("## Paired with b")
+    assert "b.anchor" not in main and "| b.anchor | +0.100 [+0.100, +0.100], 6/6 ahead" in own
+    variants[0]["paired_with"] = "b"
+    with pytest.raises(ZooError, match=r"\(a\): 'paired_with': the study's reference is compared with nothing"):
+        load_study(_study_file(tmp_path, variants=variants))
+
+
 def test_study_variants_flag_names_an_unknown_variant(tmp_path: pathlib.Path) -> None:
     from sb3_br.zoo.study import StudyOptions, plan_study
 

@@ -271,12 +271,18 @@ def test_plan_counts_recorded_reusable_and_left_cells_and_their_time(tmp_path: p
     specs = {(s.column.label, s.seed): s
              for s in plan_study(study, StudyOptions(config=str(path), out=str(tmp_path / "out"), records=str(records)))}
 
+    # A committed record as the template of each fake one: its summary fields and its npz.
+    template = ROOT / "docs" / "results" / "anchor" / "collection3" / "itd3" / "seed_0.json"
+
     def write(folder: pathlib.Path, label: str, seed: int, wall: float, settings: object = None) -> None:
         spec = specs[(label, seed)]
         target = folder / "static" / label / f"seed_{seed}.json"
         target.parent.mkdir(parents=True, exist_ok=True)
-        target.write_text(json.dumps({"settings": spec.stored_settings() if settings is None else settings,
-                                      "wall_time_s": wall}))
+        data = json.loads(template.read_text())
+        data.update(settings=spec.stored_settings() if settings is None else settings, wall_time_s=wall,
+                    label=label, seed=seed, setting="static", evaluations=f"seed_{seed}.evaluations.npz")
+        target.write_text(json.dumps(data))
+        shutil.copy(template.with_name("seed_0.evaluations.npz"), target.with_name(f"seed_{seed}.evaluations.npz"))
 
     write(records, "br_td3-d", 0, 100.0)
     write(tmp_path / "reused", "br_td3-d", 1, 300.0)  # the same settings: copied at the next run
@@ -291,3 +297,13 @@ def test_plan_counts_recorded_reusable_and_left_cells_and_their_time(tmp_path: p
     assert "To train: 7 cell(s), about 0.2 h of runs" in out and "(0.1 h on 2 job(s)" in out
     assert "3 cell(s) of variants with no known run, not counted" in out
     assert not (tmp_path / "o").exists() and not (records / "static" / "br_td3-d" / "seed_1.json").exists()
+    code, out, _ = call_main(["study", "--config", str(path), "--records", str(records), "--plan", "--variants", "itd3"],
+                             capsys)
+    assert code == 0 and "| static | itd3 | 3 |" in out and "| static | br_td3-d |" not in out  # --variants: only those
+    assert "To train: 3 cell(s)" in out
+    write(records, "itd3", 0, 50.0, settings={"other": "run"})  # a record of another run: the plan stops as the run would
+    code, _, err = call_main(["study", "--config", str(path), "--records", str(records), "--plan"], capsys)
+    assert code == 2 and "seed_0.json" in err and len(err.strip().splitlines()) == 1
+    (records / "static" / "itd3" / "seed_0.json").write_text("[1, 2]")  # not a record at all
+    code, _, err = call_main(["study", "--config", str(path), "--records", str(records), "--plan"], capsys)
+    assert code == 2 and "not a run record" in err

@@ -15,6 +15,7 @@ import pytest
 pytest.importorskip("vmas", reason="needs the 'vmas' extra: pip install 'sb3-br[vmas]'")
 
 import torch
+from extras import need
 from vmas_scenarios import TwoPushers
 
 import envs
@@ -215,8 +216,14 @@ def test_pyglet_draws_in_a_process_that_imported_sphinx() -> None:
              "import pyglet.canvas, pyglet.canvas.base\n"
              "assert 'sphinx' in sys.modules\n"
              "print(pyglet.canvas.Display is not pyglet.canvas.base.Display)\n")
+    need("sphinx", "docs")
+    root = pathlib.Path(__file__).resolve().parents[1]
     for pre in ("", "; import pyglet"):  # pyglet not yet imported; imported after Sphinx (doc mode)
         done = subprocess.run([sys.executable, "-c", probe.format(pre=pre)], capture_output=True, text=True,
-                              timeout=120, cwd=pathlib.Path(__file__).resolve().parents[1])
+                              timeout=120, cwd=root)
         assert done.returncode == 0, done.stderr
         assert done.stdout.strip() == "True", (pre, done.stdout)
+    # A pyglet whose window module loaded in doc mode cannot be set back: one line that says why.
+    done = subprocess.run([sys.executable, "-c", probe.format(pre="; import pyglet.window")], capture_output=True,
+                          text=True, timeout=120, cwd=root)
+    assert done.returncode != 0 and "pyglet was imported after Sphinx" in done.stderr.strip().splitlines()[-1]

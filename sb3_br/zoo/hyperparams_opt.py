@@ -76,8 +76,9 @@ def sample_consensus_params(trial: Any, hyperparams: Mapping[str, Any] | None,
     with ``n_agents`` < 3 (agent i's prediction of j has no teammate besides i and j to agree with:
     λ would have no effect and warn every trial) or with the trial's ``br_anchor="bc"`` (the heads
     learn by behaviour cloning alone: no consensus term to weigh, and the learner refuses one)."""
-    if (hyperparams is None or not one_team(hyperparams) or (n_agents is not None and n_agents < 3)
-            or br_anchor == "bc"):
+    if br_anchor == "bc":  # over an entry's own br_consensus too: the learner refuses the pair
+        return {"br_consensus": 0.0} if hyperparams and hyperparams.get("br_consensus") else {}
+    if hyperparams is None or not one_team(hyperparams) or (n_agents is not None and n_agents < 3):
         return {}
     return {"br_consensus": trial.suggest_categorical("br_consensus", BR_CONSENSUS)}
 

@@ -62,7 +62,15 @@ from sb3_br.common.utils import atomic_write
 from sb3_br.zoo.config import RunConfig, load_run_config, make_envs, read_yaml
 from sb3_br.zoo.exp_manager import EVAL_SEED_OFFSET
 from sb3_br.zoo.paper_compare import COMPARES, GOAL_OF_ENV
-from sb3_br.zoo.reproduce import Column, Record, RunSpec, require_evaluations, resolve_column, run_grid
+from sb3_br.zoo.reproduce import (
+    Column,
+    Record,
+    RunSpec,
+    read_record,
+    require_evaluations,
+    resolve_column,
+    run_grid,
+)
 from sb3_br.zoo.run_summary import (
     RANDOM_FILE,
     RunSummary,
@@ -259,6 +267,10 @@ def load_study(path: str | pathlib.Path) -> Study:
     if reference not in [v.name for v in variants]:
         raise ZooError(f"{where}: 'reference' must name one of the variants ({', '.join(v.name for v in variants)}), "
                        f"got {reference!r}")
+    for v in variants:
+        if v.name == reference and v.paired_with:
+            raise ZooError(f"{v.where}: 'paired_with': the study's reference is compared with nothing; "
+                           "drop the key or choose another reference")
     reps = data.get("bootstrap_reps")
     if reps is not None and (report != "benchmark" or isinstance(reps, bool) or not isinstance(reps, int) or reps < 1):
         raise ZooError(f"{where}: 'bootstrap_reps' must be a positive integer in a 'report: benchmark' study, "
@@ -358,13 +370,29 @@ def plan_study(study: Study, opts: StudyOptions) -> list[RunSpec]:
     return specs
 
 
-def reusable_record(spec: RunSpec, reuse: list[pathlib.Path]) -> pathlib.Path | None:
-    """The record in a ``reuse`` folder made with exactly ``spec``'s settings (:func:`adopt_reused_records`), or ``None``."""
+def reusable_record(spec: RunSpec, reuse: list[pathlib.Path]) -> tuple[pathlib.Path, dict[str, Any], RunSummary,
+                                                                       pathlib.Path] | None:
+    """The record in a ``reuse`` folder made with exactly ``spec``'s settings, as ``(path, its data,
+    its summary, its npz)``, or ``None`` (:func:`adopt_reused_records`); a one-line ``ZooError`` for
+    a record there that is not one or has lost its evaluations file."""
     wanted = spec.stored_settings()
     for folder in reuse:
         source = summary_path(folder, spec.setting, spec.column.label, spec.seed)
-        if source.is_file() and json.loads(source.read_text()).get("settings") == wanted:
-            return source
+        if not source.is_file():
+            continue
+        try:
+            data = json.loads(source.read_text())
+            if not isinstance(data, dict):
+                raise ValueError("not a JSON object")
+            if data.get("settings") != wanted:
+                continue  # the same name, another run (a different budget, world count, ...)
+            summary = RunSummary.from_dict(data, source=str(source))
+        except ValueError as exc:  # json's errors are ValueErrors too
+            raise ZooError(f"{source}: not a run record: {exc}") from None
+        npz = summary.evaluations_path(source)
+        if npz is None or not npz.is_file():
+            raise ZooError(f"{source}: its evaluations file {summary.evaluations} is missing")
+        return source, data, summary, npz
     return None
 
 
@@ -376,13 +404,17 @@ def plan_table(study: Study, specs: list[RunSpec], reuse: list[pathlib.Path], n_
     nothing is written."""
     rows = ["| setting | variant | cells | recorded | from reuse | to train | median wall | to train: time |",
             "|---|---|---|---|---|---|---|---|"]
-    known: dict[tuple[str, str], list[pathlib.Path]] = {}
+    known: dict[tuple[str, str], list[RunSummary]] = {}
     plan: list[tuple[str, str, int, int, int, int]] = []
     for setting in study.settings:
         for variant in study.variants:
             mine = [sp for sp in specs if sp.setting == setting.name and sp.column.label == variant.name]
-            recorded = [sp.record_path for sp in mine if sp.record_path.is_file()]
-            reusable = [r for r in (reusable_record(sp, reuse) for sp in mine if not sp.record_path.is_file()) if r]
+            if not mine:  # --variants left it out
+                continue
+            # read_record checks each record as the run would: another run's settings stop the plan too.
+            recorded = [r.summary for r in (read_record(sp) for sp in mine) if r is not None]
+            reusable = [found[2] for found in (reusable_record(sp, reuse) for sp in mine if not sp.record_path.is_file())
+                        if found is not None]
             known[(setting.name, variant.name)] = recorded + reusable
             plan.append((setting.name, variant.name, len(mine), len(recorded), len(reusable),
                          len(mine) - len(recorded) - len(reusable)))
@@ -411,14 +443,9 @@ def plan_table(study: Study, specs: list[RunSpec], reuse: list[pathlib.Path], n_
     return "\n".join([f"study {study.name}: plan (nothing runs, nothing is written)", "", *rows, "", summary + "."])
 
 
-def _walls(records: list[pathlib.Path]) -> list[float]:
-    """The wall times the records at ``records`` hold."""
-    walls = []
-    for path in records:
-        wall = json.loads(path.read_text()).get("wall_time_s")
-        if isinstance(wall, (int, float)):
-            walls.append(float(wall))
-    return walls
+def _walls(summaries: list[RunSummary]) -> list[float]:
+    """The wall times the runs recorded."""
+    return [float(s.wall_time_s) for s in summaries if s.wall_time_s is not None]
 
 
 def adopt_reused_records(specs: list[RunSpec], reuse: list[pathlib.Path]) -> int:
@@ -435,27 +462,15 @@ def adopt_reused_records(specs: list[RunSpec], reuse: list[pathlib.Path]) -> int
     for spec in specs:
         if spec.record_path.is_file():
             continue
-        wanted = spec.stored_settings()
-        for folder in reuse:
-            source = summary_path(folder, spec.setting, spec.column.label, spec.seed)
-            if not source.is_file():
-                continue
-            data = json.loads(source.read_text())
-            if data.get("settings") != wanted:
-                continue  # the same name, another run (a different budget, world count, ...)
-            try:
-                summary = RunSummary.from_dict(data, source=str(source))
-            except ValueError as exc:
-                raise ZooError(f"{source}: not a run record: {exc}") from None
-            npz = summary.evaluations_path(source)
-            if npz is None or not npz.is_file():
-                raise ZooError(f"{source}: its evaluations file {summary.evaluations} is missing")
-            payload = npz.read_bytes()
-            atomic_write(spec.record_path.parent / npz.name, lambda f, b=payload: f.write(b))
-            write_text(spec.record_path, json.dumps({**data, "copied_from": source.as_posix()}, indent=2,
-                                                    sort_keys=True) + "\n")
-            adopted += 1
-            break
+        found = reusable_record(spec, reuse)
+        if found is None:
+            continue
+        source, data, _, npz = found
+        payload = npz.read_bytes()
+        atomic_write(spec.record_path.parent / npz.name, lambda f, b=payload: f.write(b))
+        write_text(spec.record_path, json.dumps({**data, "copied_from": source.as_posix()}, indent=2,
+                                                sort_keys=True) + "\n")
+        adopted += 1
     return adopted
 
 
@@ -662,7 +677,8 @@ def run_study(opts: StudyOptions) -> dict[str, pathlib.Path]:
     out, records_dir = output_folders(study, opts)
     budget = study.budget if opts.budget is None else opts.budget
     if opts.plan:
-        print(plan_table(study, specs, study.reuse, opts.n_jobs))
+        chosen = specs if opts.variants is None else [s for s in specs if s.column.label in opts.variants]
+        print(plan_table(study, chosen, study.reuse, opts.n_jobs))
         return {}
     if study.reuse and not opts.report_only:
         adopted = adopt_reused_records(specs, study.reuse)

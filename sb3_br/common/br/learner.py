@@ -160,6 +160,10 @@ class BRLearnerMixin:
         check_opponents(opponents)
         br_consensus = check_consensus(br_consensus)
         br_anchor = check_anchor(br_anchor)
+        # Here, not in _setup_model: a model saved with the pair (before it was refused) still loads.
+        if br_anchor == BR_ANCHOR_BC and br_consensus > 0:
+            raise ValueError("br_anchor='bc' trains the heads by behaviour cloning alone, so br_consensus's term "
+                             "would be dropped: use a number for br_anchor, or br_consensus=0.")
         if br_target not in BR_TARGETS:
             raise ValueError(f"br_target must be one of {BR_TARGETS}, got {br_target!r}.")
         for key, flag in (("br_leader_gradient", br_leader_gradient), ("br_diagnostics", br_diagnostics)):
@@ -212,9 +216,6 @@ class BRLearnerMixin:
             )
         if self.br_consensus > 0 and not self.use_best_response:
             raise ValueError("br_consensus shares best-response predictions; it needs use_best_response=True.")
-        if self.br_anchor == BR_ANCHOR_BC and self.br_consensus > 0:
-            raise ValueError("br_anchor='bc' trains the heads by behaviour cloning alone, so br_consensus's term "
-                             "would be dropped: use a number for br_anchor, or br_consensus=0.")
         for key, off in (("br_anchor", self.br_anchor == 0), ("br_leader_gradient", self.br_leader_gradient)):
             if not off and not self.use_best_response:
                 raise ValueError(f"{key} changes the best response; it needs use_best_response=True.")
