@@ -2,10 +2,12 @@
 # item 5; stage 1 is studies/anchor.yml): the best br variants of stage 1 beside br-TD3-d as the paper
 # defines it, the same anchors on br-SAC-d (each compared with br-SAC-d, 'paired_with'), and ITD3, ISAC,
 # MADDPG and MASAC as references, on the easy, collection3 and spread settings, 8 seeds.
-# The variants are stage 1's best by its paired report so far (lambda = 100, then lambda = 10); revise
-# them before the first run if stage 1b (studies/anchor.yml: lambda = 100 with br_leader_gradient off,
-# with br_target stored) or lambda = bc / 1 changes the order. Cells that the benchmark or stage 1 already
-# ran with exactly these settings are copied from their records ('reuse'), not trained again.
+# The variants are stage 1's best two by its paired report (docs/anchor/anchor.md): lambda = 100 with
+# br_leader_gradient off (final return +10.90 [+3.38, +18.06] over 10 seeds, the first interval to
+# exclude 0) and lambda = 100 (final success +0.043 [+0.000, +0.077], 9 of 10 seeds ahead); revise them
+# before the first run if br_target stored (stage 1b, still running) or lambda = 1 changes the order.
+# Cells that the benchmark or stage 1 already ran with exactly these settings are copied from their
+# records ('reuse'), not trained again.
 #
 #   sb3-br study --config studies/anchor2.yml --records docs/results/anchor2 --n-jobs 2
 name: anchor2
@@ -23,11 +25,12 @@ settings:
   - {name: spread, env: SimpleSpread-v3}
 variants:
   - {name: br_td3-d, algo: br_td3-d}
+  - {name: br_td3-d.anchor=100.leader=off, algo: br_td3-d, hyperparams: {br_anchor: 100, br_leader_gradient: false}}
   - {name: br_td3-d.anchor=100, algo: br_td3-d, hyperparams: {br_anchor: 100}}
-  - {name: br_td3-d.anchor=10, algo: br_td3-d, hyperparams: {br_anchor: 10}}
   - {name: br_sac-d, algo: br_sac-d}
+  - {name: br_sac-d.anchor=100.leader=off, algo: br_sac-d, hyperparams: {br_anchor: 100, br_leader_gradient: false},
+     paired_with: br_sac-d}
   - {name: br_sac-d.anchor=100, algo: br_sac-d, hyperparams: {br_anchor: 100}, paired_with: br_sac-d}
-  - {name: br_sac-d.anchor=10, algo: br_sac-d, hyperparams: {br_anchor: 10}, paired_with: br_sac-d}
   - {name: itd3, algo: itd3}
   - {name: isac, algo: isac}
   - {name: maddpg, algo: maddpg}
