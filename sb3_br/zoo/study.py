@@ -259,16 +259,15 @@ def load_study(path: str | pathlib.Path) -> Study:
         twice = sorted({n for n in names if names.count(n) > 1})
         if twice:
             raise ZooError(f"{where}: {kind}: name {twice[0]!r} is used twice")
-    for v in variants:
-        if v.paired_with and v.paired_with not in [w.name for w in variants]:
-            raise ZooError(f"{v.where}: 'paired_with' must name one of the variants "
-                           f"({', '.join(w.name for w in variants)}), got {v.paired_with!r}")
+    names = [v.name for v in variants]
     reference = data.get("reference", variants[0].name)
-    if reference not in [v.name for v in variants]:
-        raise ZooError(f"{where}: 'reference' must name one of the variants ({', '.join(v.name for v in variants)}), "
-                       f"got {reference!r}")
+    if reference not in names:
+        raise ZooError(f"{where}: 'reference' must name one of the variants ({', '.join(names)}), got {reference!r}")
     for v in variants:
-        if v.name == reference and v.paired_with:
+        if v.paired_with and v.paired_with not in names:
+            raise ZooError(f"{v.where}: 'paired_with' must name one of the variants ({', '.join(names)}), "
+                           f"got {v.paired_with!r}")
+        if v.paired_with and v.name == reference:
             raise ZooError(f"{v.where}: 'paired_with': the study's reference is compared with nothing; "
                            "drop the key or choose another reference")
     reps = data.get("bootstrap_reps")
