@@ -307,3 +307,27 @@ def test_plan_counts_recorded_reusable_and_left_cells_and_their_time(tmp_path: p
     (records / "static" / "itd3" / "seed_0.json").write_text("[1, 2]")  # not a record at all
     code, _, err = call_main(["study", "--config", str(path), "--records", str(records), "--plan"], capsys)
     assert code == 2 and "not a run record" in err
+
+
+def test_settings_flag_trains_only_the_named_settings(tmp_path: pathlib.Path, capsys):
+    """``--settings`` narrows the cells to train (and the plan) to the named settings, beside
+    ``--variants``; an unknown name is a one-line error that lists the known ones."""
+    from sb3_br.zoo.study import chosen_cells
+
+    other = {"name": "other", "env": "CooperativeCollectionStatic-v0", "env_kwargs": {"max_cycles": 12},
+             "eval_env_kwargs": {"max_cycles": 12}}
+    path = _study(tmp_path, seeds=[0, 1])
+    data = yaml.safe_load(path.read_text())
+    data["settings"].append(other)
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    study = load_study(path)
+    specs = plan_study(study, StudyOptions(config=str(path), out=str(tmp_path / "out")))
+    assert len(specs) == 2 * 2 * 2
+    picked = chosen_cells(specs, StudyOptions(config=str(path), settings=["other"], variants=["br_td3-d"]))
+    assert {(s.setting, s.column.label) for s in picked} == {("other", "br_td3-d")} and len(picked) == 2
+    code, out, err = call_main(["study", "--config", str(path), "--records", str(tmp_path / "r"), "--plan",
+                                "--settings", "other"], capsys)
+    assert code == 0, err
+    assert "| other | br_td3-d | 2 |" in out and "| static |" not in out and "To train: 4 cell(s)" in out
+    err = _error(["study", "--config", str(path), "--plan", "--settings", "stattic"], capsys)
+    assert "--settings: 'stattic' is not a setting of" in err and "known: static, other" in err

@@ -192,6 +192,8 @@ def _study_parser(sub: Any) -> None:
     p.add_argument("--budget", type=float, default=None, help="scale factor on n_timesteps (default: the study's)")
     p.add_argument("--variants", nargs="+", default=None, metavar="NAME",
                    help="train only these variants (the report still covers every recorded cell)")
+    p.add_argument("--settings", nargs="+", default=None, metavar="NAME",
+                   help="train only in these settings (the report still covers every recorded cell)")
     p.add_argument("--device", default="auto", help="torch device of the runs (cpu, cuda, auto)")
     _add_backend_flags(p)
     p.set_defaults(func=_study)
@@ -332,7 +334,7 @@ def _study(args: argparse.Namespace, argv: Sequence[str]) -> int:
     run_study(StudyOptions(config=args.config, out=args.folder, records=args.records, n_jobs=args.n_jobs,
                            report_only=args.report_only, seeds=args.seeds, budget=args.budget, device=args.device,
                            backend=args.backend, ray_address=args.ray_address, variants=args.variants,
-                           plan=args.plan))
+                           settings=args.settings, plan=args.plan))
     return 0
 
 

@@ -298,6 +298,7 @@ class StudyOptions:
     :param backend: ``local`` (processes of this machine) or ``ray`` (a Ray task per cell, :func:`run_grid`)
     :param ray_address: ``HOST:PORT`` of a Ray cluster for ``backend="ray"`` (``None``: a local Ray)
     :param variants: train only these variants (by name; the report still covers every recorded cell)
+    :param settings: train only in these settings (by name; the report still covers every recorded cell)
     """
 
     config: str
@@ -311,6 +312,7 @@ class StudyOptions:
     backend: str = "local"
     ray_address: str | None = None
     variants: list[str] | None = None
+    settings: list[str] | None = None
     plan: bool = False
 
 
@@ -359,6 +361,10 @@ def plan_study(study: Study, opts: StudyOptions) -> list[RunSpec]:
     unknown = [v for v in opts.variants or [] if v not in names]
     if unknown:
         raise ZooError(f"--variants: {unknown[0]!r} is not a variant of {study.path}; known: {', '.join(names)}")
+    setting_names = [s.name for s in study.settings]
+    unknown = [s for s in opts.settings or [] if s not in setting_names]
+    if unknown:
+        raise ZooError(f"--settings: {unknown[0]!r} is not a setting of {study.path}; known: {', '.join(setting_names)}")
     specs = []
     for setting in study.settings:
         for variant in study.variants:
@@ -367,6 +373,12 @@ def plan_study(study: Study, opts: StudyOptions) -> list[RunSpec]:
                 path = out / "runs" / setting.name / variant.name / f"seed_{seed}"
                 specs.append(RunSpec(variant.column, setting.name, seed, path, cfg, records, command="study"))
     return specs
+
+
+def chosen_cells(specs: list[RunSpec], opts: StudyOptions) -> list[RunSpec]:
+    """The cells of ``specs`` that ``--variants`` and ``--settings`` leave to train (all by default)."""
+    return [s for s in specs if (opts.variants is None or s.column.label in opts.variants)
+            and (opts.settings is None or s.setting in opts.settings)]
 
 
 def reusable_record(spec: RunSpec, reuse: list[pathlib.Path]) -> tuple[pathlib.Path, dict[str, Any], RunSummary,
@@ -675,18 +687,17 @@ def run_study(opts: StudyOptions) -> dict[str, pathlib.Path]:
     specs = plan_study(study, opts)
     out, records_dir = output_folders(study, opts)
     budget = study.budget if opts.budget is None else opts.budget
+    train = chosen_cells(specs, opts)
     if opts.plan:
-        chosen = specs if opts.variants is None else [s for s in specs if s.column.label in opts.variants]
-        print(plan_table(study, chosen, study.reuse, opts.n_jobs))
+        print(plan_table(study, train, study.reuse, opts.n_jobs))
         return {}
     if study.reuse and not opts.report_only:
         adopted = adopt_reused_records(specs, study.reuse)
         if adopted:
             print(f"study: {adopted} cell(s) copied from identical runs in {', '.join(map(str, study.reuse))}")
-    train = specs if opts.variants is None else [s for s in specs if s.column.label in opts.variants]
     records = run_grid(train, opts.n_jobs, opts.device, opts.report_only, "study",
                        f", budget {budget:g}, output {out}", opts.backend, opts.ray_address)
-    if len(train) < len(specs):  # --variants: the report still covers every recorded cell
+    if len(train) < len(specs):  # --variants, --settings: the report still covers every recorded cell
         records = run_grid(specs, report_only=True, name="study", detail=f", output {out}")
     if study.report == "benchmark":
         from sb3_br.zoo.stats import write_benchmark_report
