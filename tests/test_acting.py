@@ -147,3 +147,84 @@ def test_draw_noise_gives_sb3s_normal_draws(mu, sigma):
         expected = reference.normal(mu, sigma).astype(np.float32)
         got = draw_noise(noise, rng)
         assert got.dtype == expected.dtype and np.array_equal(got, expected)
+
+
+@pytest.mark.parametrize("algo", ["br_td3", "maddpg", "itd3", "br_sac"])
+@pytest.mark.parametrize("n_envs", [1, 4])
+def test_batched_acting_gives_sample_action_numbers_to_float_rounding(algo, n_envs):
+    """``batched=True``: one batched forward for the agents of one signature; the actions are SB3's to
+    float rounding (not bit for bit), every random stream draws exactly the same numbers, and SAC
+    (no plan) still acts through ``sample_action`` bit for bit."""
+    team = _team(algo, n_envs, noise=True)
+    twin = copy.deepcopy(team.agents)
+    obs = {name: np.random.default_rng(1).normal(size=(n_envs, 14)).astype(np.float32) for name in team.agent_names}
+    active = np.ones((n_envs, 3), dtype=bool)
+    acting = TeamActing(team.agent_names, n_envs, batched=True)
+    for _ in range(3):
+        got = acting.actions(team.agents, obs, active)
+        for i, name in enumerate(team.agent_names):
+            expected = sample_action(twin[name], obs[name], active[:, i])
+            assert got[name].dtype == np.float32 and got[name].shape == expected.shape, name
+            if algo == "br_sac":
+                assert np.array_equal(got[name], expected), name
+            else:
+                np.testing.assert_allclose(got[name], expected, rtol=0, atol=1e-6, err_msg=name)
+    for name in team.agent_names:
+        a, b = team.agents[name].team_rng, twin[name].team_rng
+        assert np.array_equal(a.np_random.get_state()[1], b.np_random.get_state()[1])
+        assert th.equal(a._th_state, b._th_state)
+    stacked = acting._stacked.get(14)
+    assert (stacked is not None and stacked[1] is not None) == (algo != "br_sac")  # one stack of the 3 actors
+
+
+def test_batched_acting_follows_training_and_leaves_unlike_agents_to_the_exact_path():
+    """The stack is written again after an in-place change of any parameter; agents whose layers differ
+    act agent by agent, bit for bit."""
+    team = _team("br_td3", 2, noise=False)
+    acting = TeamActing(team.agent_names, 2, batched=True)
+    obs = {name: np.full((2, 14), 0.3, np.float32) for name in team.agent_names}
+    active = np.ones((2, 3), dtype=bool)
+    before = acting.actions(team.agents, obs, active)["agent_2"]
+    with th.no_grad():
+        team.agents["agent_2"].actor.mu[-2].weight.mul_(-1.0)  # the last linear layer of one agent
+    moved = acting.actions(team.agents, obs, active)["agent_2"]
+    assert not np.allclose(before, moved)
+    np.testing.assert_allclose(moved, sample_action(team.agents["agent_2"], obs["agent_2"], active[:, 2]), atol=1e-6)
+
+    env = envs.make_vec("CooperativeCollection-v0", 2, n_agents=3)
+    unlike = get_algo("br_td3")("MlpPolicy", env, seed=3, learning_starts=0, buffer_size=500,
+                                policy_kwargs={"net_arch": [16, 16]},
+                                agent_kwargs={"agent_1": {"policy_kwargs": {"net_arch": [8]}}})
+    unlike.learn(4)
+    acting = TeamActing(unlike.agent_names, 2, batched=True)
+    twin = copy.deepcopy(unlike.agents)
+    got = acting.actions(unlike.agents, obs, active)
+    assert acting._stacked[14][1] is None  # two signatures: no stack
+    for i, name in enumerate(unlike.agent_names):
+        assert np.array_equal(got[name], sample_action(twin[name], obs[name], active[:, i])), name
+
+
+def test_team_acting_batched_is_reproducible_saved_and_checked(tmp_path):
+    """``acting="batched"`` trains: the same seed gives the same parameters; the
+    option is saved, checked in one line and known to the zoo's schema."""
+    from sb3_br.zoo.schema import validate_hyperparams
+    from sb3_br.zoo.utils import ZooError
+
+    def run(mode: str) -> object:
+        env = envs.make_vec("CooperativeCollection-v0", 1, n_agents=3)
+        team = get_algo("br_td3")("MlpPolicy", env, seed=5, learning_starts=20, buffer_size=500, batch_size=16,
+                                  train_freq=10, gradient_steps=2, policy_kwargs={"net_arch": [16, 16]}, acting=mode)
+        return team.learn(60)
+
+    first, second = run("batched"), run("batched")
+    for name in first.agent_names:
+        for p, q in zip(first.agents[name].policy.parameters(), second.agents[name].policy.parameters()):
+            assert th.equal(p, q), name
+    assert first.acting == "batched"
+    first.save(tmp_path / "team.zip")
+    assert type(first).load(tmp_path / "team.zip").acting == "batched"
+    with pytest.raises(ValueError, match=r"^acting must be one of \('exact', 'batched'\), got 'fast'\.$"):
+        get_algo("br_td3")("MlpPolicy", envs.make_vec("CooperativeCollection-v0", 1, n_agents=3), acting="fast")
+    validate_hyperparams({"acting": "batched"}, get_algo("br_td3"), "test")
+    with pytest.raises(ZooError, match="'acting' must be one of"):
+        validate_hyperparams({"acting": "fast"}, get_algo("br_td3"), "test")

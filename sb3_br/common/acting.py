@@ -9,11 +9,19 @@ ITD3): it reads each actor's layers once into a plan, converts the step's observ
 preallocated array per observation size, shared with torch), runs each plan with the very
 functions the modules call (``F.linear``, ``th.relu`` as ``F.relu`` does, ``th.tanh``), and converts the outputs once.
 
-The numbers are SB3's bit for bit: the same kernels on the same inputs (a batched matmul over the
-agents would not be -- at one world its float sums run in another order), no draw from torch (a
+The numbers are SB3's bit for bit: the same kernels on the same inputs, no draw from torch (a
 deterministic actor draws nothing, so its stream is not swapped), and the warm-up and the action
 noise from each agent's own numpy stream as before. Every other agent (SAC's stochastic actors,
 gSDE, a policy of the user's own) acts through ``sample_action`` unchanged.
+
+``batched=True`` (the team's ``acting="batched"``) runs the agents whose plans have the same layers
+and sizes as one batched forward: per layer one ``baddbmm`` over their stacked weights, restacked
+(in place, into buffers kept between steps) only when a parameter changed (its version counter, or
+the tensor itself, as an optimizer step, ``load_state_dict`` or a replacement makes it). That is a
+third of the kernel calls with three agents; the price is the last bit: a batched matmul sums in
+another order than ``F.linear`` on some layer shapes, so the actions are SB3's to about 1e-7, not bit
+for bit (deterministic all the same: the same seed gives the same run). A width group whose agents'
+layers differ acts agent by agent as above.
 """
 
 from __future__ import annotations
@@ -39,7 +47,65 @@ _ACTIVATIONS: dict[type[nn.Module], Layer] = {nn.ReLU: th.relu, nn.Tanh: th.tanh
 def _linear(layer: nn.Linear) -> Layer:
     # The parameters are read at each call: one replaced as a whole (not in place) is still seen.
     params = layer._parameters
-    return lambda x: F.linear(x, params["weight"], params["bias"])
+    linear = lambda x: F.linear(x, params["weight"], params["bias"])  # noqa: E731
+    linear.params = params  # type: ignore[attr-defined]  # what a batched forward stacks
+    return linear
+
+
+def _signature(plan: list[Layer]) -> tuple[object, ...] | None:
+    """What must agree for plans to run as one batched forward: each layer's function, or a linear
+    layer's weight shape; ``None`` for a layer without a bias (left to the per-agent path)."""
+    parts: list[object] = []
+    for layer in plan:
+        params = getattr(layer, "params", None)
+        if params is None:
+            parts.append(layer)
+        elif params["bias"] is None:
+            return None
+        else:
+            parts.append(tuple(params["weight"].shape))
+    return tuple(parts)
+
+
+class _Stacked:
+    """The linear layers of k plans of one signature, stacked: (k, out, in) weights and (k, 1, out)
+    biases, kept between steps and written again only when a parameter changed."""
+
+    def __init__(self, plans: list[list[Layer]]) -> None:
+        self.plans = plans
+        self.weights: list[th.Tensor] = []
+        self.biases: list[th.Tensor] = []
+        for layer in plans[0]:
+            params = getattr(layer, "params", None)
+            if params is not None:
+                out_dim, in_dim = params["weight"].shape
+                self.weights.append(th.empty(len(plans), out_dim, in_dim))
+                self.biases.append(th.empty(len(plans), 1, out_dim))
+        self._stamp: tuple[object, ...] = ()
+
+    def _params(self) -> list[tuple[th.Tensor, th.Tensor]]:
+        """Per plan and linear layer, in plan order: (weight, bias) as the modules hold them now."""
+        return [(layer.params["weight"], layer.params["bias"])  # type: ignore[attr-defined]
+                for plan in self.plans for layer in plan if hasattr(layer, "params")]
+
+    def forward(self, x: th.Tensor) -> th.Tensor:
+        """(k, B, in) observations -> (k, B, out) actions, one batched call per layer."""
+        params = self._params()
+        stamp = tuple((id(t), t._version) for pair in params for t in pair)
+        if stamp != self._stamp:  # trained, loaded or replaced since the last step: stack again
+            n_linear = len(self.weights)
+            for j in range(n_linear):
+                th.stack([params[k * n_linear + j][0] for k in range(len(self.plans))], out=self.weights[j])
+                th.stack([params[k * n_linear + j][1].unsqueeze(0) for k in range(len(self.plans))], out=self.biases[j])
+            self._stamp = stamp
+        h, j = x, 0
+        for layer in self.plans[0]:
+            if hasattr(layer, "params"):
+                h = th.baddbmm(self.biases[j], h, self.weights[j].transpose(1, 2))
+                j += 1
+            else:
+                h = layer(h)
+        return h
 
 
 def actor_plan(learner: OffPolicyAlgorithm) -> list[Layer] | None:
@@ -76,14 +142,19 @@ class TeamActing:
 
     :param agent_names: the team's agents, agent order
     :param n_envs: worlds B
+    :param batched: one batched forward per group of agents with the same layers (to about 1e-7 of
+        SB3's numbers, see the module's docstring); ``False``: SB3's numbers bit for bit
     """
 
-    def __init__(self, agent_names: Sequence[str], n_envs: int) -> None:
+    def __init__(self, agent_names: Sequence[str], n_envs: int, batched: bool = False) -> None:
         self.agent_names = list(agent_names)
         self.n_envs = n_envs
+        self.batched = batched
+        self._stacked: dict[int, tuple[list[int], _Stacked | None]] = {}  # width -> (its plans' ids, their stack)
         self._plans: dict[str, tuple[object, object, list[Layer] | None]] = {}
-        # observation width -> (a (k, B, width) array torch shares, its k rows as tensors, the agents of the rows)
-        self._inputs: dict[int, tuple[np.ndarray, list[th.Tensor], list[str]]] = {}
+        # observation width -> (a (k, B, width) array torch shares, its k rows as tensors, the agents of the
+        # rows, the whole array as one tensor)
+        self._inputs: dict[int, tuple[np.ndarray, list[th.Tensor], list[str], th.Tensor]] = {}
 
     def _plan(self, name: str, learner: OffPolicyAlgorithm) -> list[Layer] | None:
         """The agent's plan, built again when its policy or actor is a new object (load, set_parameters
@@ -96,16 +167,29 @@ class TeamActing:
             self._plans[name] = cached
         return cached[2]
 
-    def _input(self, width: int, names: list[str]) -> tuple[np.ndarray, list[th.Tensor]]:
+    def _input(self, width: int, names: list[str]) -> tuple[np.ndarray, list[th.Tensor], th.Tensor]:
         """The preallocated input of the agents ``names`` (observations of ``width``): an array and, sharing
-        its memory, one tensor per agent (made once: torch's indexing costs more than the copy)."""
+        its memory, one tensor per agent and one of them all (made once: torch's indexing costs more than
+        the copy)."""
         cached = self._inputs.get(width)
         if cached is None or cached[2] != names:
             array = np.zeros((len(names), self.n_envs, width), dtype=np.float32)
             tensor = th.from_numpy(array)
-            cached = (array, [tensor[k] for k in range(len(names))], list(names))
+            cached = (array, [tensor[k] for k in range(len(names))], list(names), tensor)
             self._inputs[width] = cached
-        return cached[0], cached[1]
+        return cached[0], cached[1], cached[3]
+
+    def _stack(self, width: int, plans: list[list[Layer]]) -> _Stacked | None:
+        """The stack of ``plans`` (the agents of one observation width), or ``None`` where they are
+        one agent or their layers differ; made again when a plan is new."""
+        ids = [id(plan) for plan in plans]
+        cached = self._stacked.get(width)
+        if cached is None or cached[0] != ids:
+            signatures = {_signature(plan) for plan in plans}
+            ok = len(plans) > 1 and len(signatures) == 1 and None not in signatures
+            cached = (ids, _Stacked(plans) if ok else None)
+            self._stacked[width] = cached
+        return cached[1]
 
     def actions(self, learners: Mapping[str, OffPolicyAlgorithm], obs: Mapping[str, np.ndarray],
                 active: np.ndarray) -> dict[str, np.ndarray]:
@@ -130,9 +214,14 @@ class TeamActing:
             with th.no_grad():
                 for width, group in fast.items():
                     names = [name for name, _ in group]
-                    array, inputs = self._input(width, names)
+                    array, inputs, whole = self._input(width, names)
                     for k, name in enumerate(names):  # the one copy of the step's observations torch reads
                         array[k] = obs[name]
+                    stacked = self._stack(width, [plan for _, plan in group]) if self.batched else None
+                    if stacked is not None:
+                        outputs.extend(stacked.forward(whole).unbind(0))
+                        order.extend(names)
+                        continue
                     for h, (name, plan) in zip(inputs, group):
                         for layer in plan:
                             h = layer(h)

@@ -2,11 +2,11 @@
 
 :class:`TeamRollout` is the half of :class:`~sb3_br.common.team.TeamAlgorithm` that runs: ``predict``
 (each agent from its own observation), then ``learn``'s loop, one joint step at a time -- act
-(one batched forward per agent), step every world, store one transition per agent in its own
-buffer, count finished episodes, and train the agents that are due, as SB3's
-``OffPolicyAlgorithm.collect_rollouts`` and ``learn`` do for one agent. The other half (construction,
-the SB3 protocol, persistence) is the façade in :mod:`sb3_br.common.team`, which builds the state
-read here.
+(one forward per agent, or per group of alike agents with ``acting="batched"``), step every world,
+store one transition per agent in its own buffer, count finished episodes, and train the agents
+that are due, as SB3's ``OffPolicyAlgorithm.collect_rollouts`` and ``learn`` do for one agent. The
+other half (construction, the SB3 protocol, persistence) is the façade in
+:mod:`sb3_br.common.team`, which builds the state read here.
 """
 
 from __future__ import annotations
@@ -64,6 +64,7 @@ class TeamRollout:
     device: str
     threads: int | str | None
     precision: str
+    acting: str
     _env_seed: int | None
     _total_timesteps: int
     _num_timesteps_at_start: int
@@ -216,8 +217,10 @@ class TeamRollout:
         assert self.env is not None and self._last_obs is not None
         obs = self._last_obs
         acting = getattr(self, "_acting", None)
-        if acting is None or acting.n_envs != self.n_envs or acting.agent_names != self.agent_names:
-            acting = self._acting = TeamActing(self.agent_names, self.n_envs)
+        batched = self.acting == "batched"
+        if (acting is None or acting.n_envs != self.n_envs or acting.agent_names != self.agent_names
+                or acting.batched != batched):
+            acting = self._acting = TeamActing(self.agent_names, self.n_envs, batched)
         actions = acting.actions(self.agents, obs, self.env.active)
         step = self.env.step(actions)
         self.num_timesteps += self.n_envs

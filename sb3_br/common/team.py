@@ -43,6 +43,9 @@ def _own_copy(kwargs: dict[str, Any]) -> dict[str, Any]:
     return {k: copy.deepcopy(v) if isinstance(v, (dict, ActionNoise)) else v for k, v in kwargs.items()}
 
 
+ACTING = ("exact", "batched")  # TeamAlgorithm's `acting`
+
+
 class TeamAlgorithm(TeamRollout):
     """Base class of the team algorithms (BRTD3, BRSAC, MADDPG, MASAC, ITD3, ISAC).
 
@@ -68,6 +71,10 @@ class TeamAlgorithm(TeamRollout):
     :param precision: ``"float32"`` (default) or ``"bf16"``: the gradient steps' forward and backward
         passes under bfloat16 autocast, parameters and optimizer state in float32 (refused where the CPU
         or GPU lacks bfloat16)
+    :param acting: how ``learn()`` computes the exploration actions of agents with TD3's MLP actor
+        (:mod:`sb3_br.common.acting`): ``"exact"`` (default) agent by agent, SB3's numbers bit for bit;
+        ``"batched"`` one batched forward per group of agents with the same layers and sizes, fewer
+        kernel calls on few worlds, its actions SB3's to about 1e-7 (still the same run for the same seed)
     :param learner_kwargs: SB3 keyword arguments of every learner (``learning_rate``,
         ``buffer_size``, ``learning_starts``, ``batch_size``, ``tau``, ``gamma``, ``train_freq``,
         ``gradient_steps``, ``action_noise``, ``policy_kwargs``, ...)
@@ -100,6 +107,7 @@ class TeamAlgorithm(TeamRollout):
     # What a team saved before these options existed trains with.
     threads: int | str | None = None
     precision: str = "float32"
+    acting: str = "exact"
 
     def __init__(
         self,
@@ -115,12 +123,16 @@ class TeamAlgorithm(TeamRollout):
         ray_address: str | None = None,
         threads: int | str | None = None,
         precision: str = "float32",
+        acting: str = "exact",
         _init_setup_model: bool = True,
         **learner_kwargs: Any,
     ) -> None:
         remote.check_learners(learners, type(self).__name__, hasattr(self, "_centralized_batch"), ray_address)
         self.threads = compute.check_threads(threads)
         self.precision = compute.check_precision(precision, device)
+        if acting not in ACTING:
+            raise ValueError(f"acting must be one of {ACTING}, got {acting!r}.")
+        self.acting = acting
         self.learners = learners
         self.ray_address = ray_address
         self._handles: dict[str, remote.LearnerHandle] = {}

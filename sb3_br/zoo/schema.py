@@ -23,7 +23,7 @@ from sb3_br.common.br.learner import BR_TARGETS, COST_ESTIMATES, check_anchor
 from sb3_br.common.br.policies import BR_MODES
 from sb3_br.common.br.teams import OPPONENT_MODES
 from sb3_br.common.checks import number_check
-from sb3_br.common.team import TeamAlgorithm
+from sb3_br.common.team import ACTING, TeamAlgorithm
 from sb3_br.zoo.environments import MPE2_PREFIX, VMAS_PREFIX, mpe2_module
 from sb3_br.zoo.utils import ZooError
 
@@ -181,6 +181,7 @@ _ALGO_TYPES: dict[str, Check] = {
     "br_consensus": _NON_NEGATIVE,  # §6.2: λ of the shared best-response predictions
     "br_anchor": _br_anchor,  # λ of the anchored best response, or 'bc' (docs/algorithms.md, "Anchored")
     "br_target": _choice(*BR_TARGETS),
+    "acting": _choice(*ACTING),  # the team's exploration forward (sb3_br.common.acting)
     "policy_delay": _pos_int,
     "target_policy_noise": _NON_NEGATIVE,
     "target_noise_clip": _NON_NEGATIVE,
