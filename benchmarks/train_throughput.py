@@ -6,8 +6,9 @@ every variant alike):
 * joint steps/s of the team runner (br-TD3, 3 agents, collection only) on one external PettingZoo
   env of the same sizes and dynamics as SB3's (the team's own cost on one world), on 1 and 64
   batched particle worlds, and on mpe2's ``simple_tag_v3`` (4 agents whose observations differ in
-  size: one world), beside SB3 TD3 collecting on a single-agent env of the same sizes (obs 14,
-  action 2);
+  size: one world), each on one world also with ``acting="batched"`` (one batched forward per group of
+  agents with the same layers), beside SB3 TD3 collecting on a single-agent env of the same sizes
+  (obs 14, action 2);
 * gradient steps/s of one agent at batch 1,024, (64, 64) networks: SB3 TD3, br-TD3 fused (the
   default) and ``fused=False`` (SB3's separate networks), SB3 SAC, br-SAC fused and separate,
   MADDPG fused and separate, each with its ratio to SB3 TD3 and to its own SB3 base, and the fused
@@ -119,14 +120,15 @@ def median_rate(fn: Callable[[], int], repeats: int) -> float:
     return statistics.median(rates)
 
 
-def team_collection(n_envs: int, steps: int, noise: bool = False, env: Any = None) -> Callable[[], int]:
+def team_collection(n_envs: int, steps: int, noise: bool = False, env: Any = None,
+                    acting: str = "exact") -> Callable[[], int]:
     """``steps`` joint steps (x ``n_envs`` world-steps) of a br-TD3 team acting with its policies, no
-    training, on ``env`` (default: ``n_envs`` batched particle worlds)."""
+    training, on ``env`` (default: ``n_envs`` batched particle worlds), with the team's ``acting``."""
     venv = as_team_env(envs.make_vec("CooperativeCollection-v0", n_envs, n_agents=N_AGENTS) if env is None else env)
     (dim,) = {int(np.prod(space.shape)) for space in venv.action_spaces.values()}  # one size: one noise process
     action_noise = NormalActionNoise(np.zeros(dim), 0.1 * np.ones(dim)) if noise else None
     model = BRTD3("MlpPolicy", venv, seed=0, learning_starts=0, train_freq=10**9, buffer_size=200_000,
-                  action_noise=action_noise)
+                  action_noise=action_noise, acting=acting)
 
     def run() -> int:
         model.learn(steps * n_envs, log_interval=None)
@@ -210,13 +212,18 @@ def main() -> None:
         runs = {
             "SB3 TD3, 1 single-agent env (baseline)": sb3_collection(1_000),
             "team br-TD3, 1 PettingZoo env, same sizes": team_collection(1, 1_000, noise=True, env=SameSizeParallelEnv()),
+            '  the same env, acting="batched"': team_collection(1, 1_000, noise=True, env=SameSizeParallelEnv(),
+                                                               acting="batched"),
             "team runner br-TD3, 3 agents, n_envs=1": team_collection(1, 1_000),
             "  the same with Gaussian action noise": team_collection(1, 1_000, noise=True),
+            '  with noise, acting="batched"': team_collection(1, 1_000, noise=True, acting="batched"),
             "team runner br-TD3, 3 agents, n_envs=64": team_collection(64, 100),
         }
         tag = mpe2_simple_tag()
         if tag is not None:
             runs["team br-TD3, mpe2 simple_tag_v3 (N=4)"] = team_collection(1, 1_000, noise=True, env=tag)
+            runs['  the same, acting="batched"'] = team_collection(1, 1_000, noise=True, env=mpe2_simple_tag(),
+                                                                 acting="batched")
         collect = interleaved_rates(runs, r)  # every variant in turn, each repeat: the load hits all alike
         base = next(iter(collect.values()))
         print(f"{'collection (acting + env + storing)':<46}{'joint steps/s':>14}{'x SB3':>8}")

@@ -72,39 +72,46 @@ class _Stacked:
     biases, kept between steps and written again only when a parameter changed."""
 
     def __init__(self, plans: list[list[Layer]]) -> None:
-        self.plans = plans
+        k = len(plans)
+        # Per linear layer, the k agents' parameter dicts (read at each step: a replaced tensor is seen).
+        self._dicts = [[layer.params for layer in plan if hasattr(layer, "params")] for plan in plans]  # type: ignore[attr-defined]
+        self._steps: list[Layer | None] = []  # the plan's layers: None for a linear one (batched below)
         self.weights: list[th.Tensor] = []
         self.biases: list[th.Tensor] = []
         for layer in plans[0]:
             params = getattr(layer, "params", None)
-            if params is not None:
-                out_dim, in_dim = params["weight"].shape
-                self.weights.append(th.empty(len(plans), out_dim, in_dim))
-                self.biases.append(th.empty(len(plans), 1, out_dim))
-        self._stamp: tuple[object, ...] = ()
+            if params is None:
+                self._steps.append(layer)
+                continue
+            out_dim, in_dim = params["weight"].shape
+            self.weights.append(th.empty(k, out_dim, in_dim))
+            self.biases.append(th.empty(k, 1, out_dim))
+            self._steps.append(None)
+        self._weights_t = [w.transpose(1, 2) for w in self.weights]  # views: the in-place restack shows
+        self._stamp: list[int] = []
 
-    def _params(self) -> list[tuple[th.Tensor, th.Tensor]]:
-        """Per plan and linear layer, in plan order: (weight, bias) as the modules hold them now."""
-        return [(layer.params["weight"], layer.params["bias"])  # type: ignore[attr-defined]
-                for plan in self.plans for layer in plan if hasattr(layer, "params")]
+    def _restack_if_changed(self) -> None:
+        """Stack again where a parameter was trained, loaded or replaced since the last step."""
+        tensors = [t for dicts in self._dicts for d in dicts for t in (d["weight"], d["bias"])]
+        stamp = [t._version for t in tensors]
+        stamp += map(id, tensors)
+        if stamp == self._stamp:
+            return
+        for j, (weight, bias) in enumerate(zip(self.weights, self.biases)):
+            th.stack([dicts[j]["weight"] for dicts in self._dicts], out=weight)
+            th.stack([dicts[j]["bias"].unsqueeze(0) for dicts in self._dicts], out=bias)
+        self._stamp = stamp
 
     def forward(self, x: th.Tensor) -> th.Tensor:
         """(k, B, in) observations -> (k, B, out) actions, one batched call per layer."""
-        params = self._params()
-        stamp = tuple((id(t), t._version) for pair in params for t in pair)
-        if stamp != self._stamp:  # trained, loaded or replaced since the last step: stack again
-            n_linear = len(self.weights)
-            for j in range(n_linear):
-                th.stack([params[k * n_linear + j][0] for k in range(len(self.plans))], out=self.weights[j])
-                th.stack([params[k * n_linear + j][1].unsqueeze(0) for k in range(len(self.plans))], out=self.biases[j])
-            self._stamp = stamp
+        self._restack_if_changed()
         h, j = x, 0
-        for layer in self.plans[0]:
-            if hasattr(layer, "params"):
-                h = th.baddbmm(self.biases[j], h, self.weights[j].transpose(1, 2))
+        for step in self._steps:
+            if step is None:
+                h = th.baddbmm(self.biases[j], h, self._weights_t[j])
                 j += 1
             else:
-                h = layer(h)
+                h = step(h)
         return h
 
 
@@ -210,6 +217,7 @@ class TeamActing:
                 fast.setdefault(o.shape[1], []).append((name, plan))
         outputs: list[th.Tensor] = []
         order: list[str] = []
+        acted: dict[str, np.ndarray] = {}
         if fast:
             with th.no_grad():
                 for width, group in fast.items():
@@ -218,17 +226,17 @@ class TeamActing:
                     for k, name in enumerate(names):  # the one copy of the step's observations torch reads
                         array[k] = obs[name]
                     stacked = self._stack(width, [plan for _, plan in group]) if self.batched else None
-                    if stacked is not None:
-                        outputs.extend(stacked.forward(whole).unbind(0))
-                        order.extend(names)
+                    if stacked is not None:  # (k, B, d): its own conversion back, a row per agent
+                        rows = stacked.forward(whole).numpy()
+                        acted.update((name, rows[k]) for k, name in enumerate(names))
                         continue
                     for h, (name, plan) in zip(inputs, group):
                         for layer in plan:
                             h = layer(h)
                         outputs.append(h)
                         order.append(name)
-            joint = th.cat(outputs, dim=1).numpy() if len(outputs) > 1 else outputs[0].numpy()  # one conversion back
-        acted: dict[str, np.ndarray] = {}
+            if outputs:
+                joint = th.cat(outputs, dim=1).numpy() if len(outputs) > 1 else outputs[0].numpy()  # one conversion back
         column = 0
         for name, out in zip(order, outputs):
             dim = out.shape[1]
