@@ -14,8 +14,9 @@ every variant alike):
   MADDPG fused and separate, each with its ratio to SB3 TD3 and to its own SB3 base, and the fused
   br-TD3, MADDPG and br-SAC with ``precision="bf16"`` beside float32 (emulated, and said so, where the
   CPU lacks AVX-512 BF16 / AMX and the team refuses it);
-* the cost of one greedy evaluation episode (100 steps, 3 agents) on one world and, per
-  episode, on 10 worlds played side by side;
+* the cost of one greedy evaluation episode (100 steps, 3 agents) on one world (beside the same
+  through the policies' modules, the path before the actors' plans) and, per episode, on 10 worlds
+  played side by side;
 * the wall time this implies for one run of the paper's protocol (Tables A1-A3): 1,000,000 joint
   steps, 5,000 gradient steps per agent for 3 agents, 500 greedy evaluation episodes of 100 steps
   (on one world, as the configs evaluate).
@@ -41,6 +42,7 @@ from stable_baselines3.common.noise import NormalActionNoise
 import envs
 from sb3_br import BRSAC, BRTD3, MADDPG
 from sb3_br.common import compute
+from sb3_br.common.acting import Plans
 from sb3_br.common.evaluation import evaluate_team
 from sb3_br.common.measured import add_record_option, record_stdout
 from sb3_br.common.vec_env import as_team_env
@@ -179,10 +181,20 @@ def sb3_grad_step(cls: type, steps: int) -> Callable[[], int]:
     return lambda: (model.train(steps, BATCH), steps)[1]
 
 
-def eval_episode_seconds(n_worlds: int, repeats: int) -> float:
-    """Seconds per greedy evaluation episode of a br-TD3 team (3 agents, 100 steps) on ``n_worlds`` worlds."""
+class PolicyModules(Plans):
+    """``predict`` through every agent's SB3 policy modules, as before the actors' plans (the baseline)."""
+
+    def get(self, name: str, learner: Any) -> None:
+        return None
+
+
+def eval_episode_seconds(n_worlds: int, repeats: int, plans: bool = True) -> float:
+    """Seconds per greedy evaluation episode of a br-TD3 team (3 agents, 100 steps) on ``n_worlds`` worlds
+    (``plans=False``: each action through the policy's modules, the path before the plans)."""
     venv = envs.make_vec("CooperativeCollection-v0", 64, n_agents=N_AGENTS)
     model = BRTD3("MlpPolicy", venv, seed=0, learning_starts=10**9, buffer_size=10_000)
+    if not plans:
+        model._predict_plans = PolicyModules()  # what predict_normalized reads its plans from
     eval_env = envs.make_vec("CooperativeCollection-v0", n_worlds, n_agents=N_AGENTS, max_cycles=EPISODE)
     episodes = 2 * n_worlds
     rate = median_rate(lambda: (evaluate_team(model, eval_env, n_eval_episodes=episodes, seed=0), episodes)[1], repeats)
@@ -269,9 +281,11 @@ def main() -> None:
         if bf16_refusal:
             print(f"  bf16 rows emulated: the team refuses precision='bf16' on this CPU ({bf16_refusal})")
 
+        modules = eval_episode_seconds(1, r, plans=False)
         one_world, ten_worlds = eval_episode_seconds(1, r), eval_episode_seconds(10, r)
-        print(f"\ngreedy evaluation episode ({EPISODE} steps, br-TD3, 3 agents): {one_world * 1e3:.0f} ms on one world, "
-              f"{ten_worlds * 1e3:.0f} ms per episode on 10 worlds side by side")
+        print(f"\ngreedy evaluation episode ({EPISODE} steps, br-TD3, 3 agents): {one_world * 1e3:.0f} ms on one world "
+              f"({modules * 1e3:.0f} ms through the policies' modules, the path before the actors' plans: "
+              f"{modules / one_world:.2f}x), {ten_worlds * 1e3:.0f} ms per episode on 10 worlds side by side")
 
         print("\nOne run of the paper's protocol (1M joint steps, 3 x 5,000 gradient steps, 500 eval episodes on one world):")
         # br-TD3 explores with Gaussian noise (the configs' setting), br-SAC by sampling its policy.

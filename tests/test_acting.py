@@ -228,3 +228,28 @@ def test_team_acting_batched_is_reproducible_saved_and_checked(tmp_path):
     validate_hyperparams({"acting": "batched"}, get_algo("br_td3"), "test")
     with pytest.raises(ZooError, match="'acting' must be one of"):
         validate_hyperparams({"acting": "fast"}, get_algo("br_td3"), "test")
+
+
+@pytest.mark.parametrize("algo", ["br_td3", "maddpg", "itd3", "br_sac"])
+def test_predict_gives_the_policys_numbers_bit_for_bit(algo):
+    """``predict_normalized`` (what evaluation calls) runs TD3-style actors through their plan: the
+    policy's own ``_predict`` numbers bit for bit, for one observation and for batches, with no draw
+    from any stream; SAC still asks its policy."""
+    team = _team(algo, 2, noise=False)
+    rng = np.random.default_rng(4)
+    for shape in [(14,), (1, 14), (50, 14)]:
+        obs = {name: rng.normal(size=shape).astype(np.float32) for name in team.agent_names}
+        for deterministic in (True, False):
+            if algo == "br_sac" and not deterministic:
+                continue  # sampled: the streams' draws are the team's business, compared elsewhere
+            states = {name: team.agents[name].team_rng.np_random.get_state()[1].copy() for name in team.agent_names}
+            got = team.predict_normalized(obs, deterministic=deterministic)
+            for name in team.agent_names:
+                learner = team.agents[name]
+                with learner.team_rng.scope(numpy=False), th.no_grad():
+                    want = learner.policy._predict(th.as_tensor(obs[name].reshape(-1, 14)), deterministic=deterministic)
+                want = want.numpy().reshape(*shape[:-1], 2)
+                assert got[name].shape == want.shape and got[name].dtype == want.dtype, name
+                assert np.array_equal(got[name], want), (name, shape)
+                assert np.array_equal(learner.team_rng.np_random.get_state()[1], states[name])
+    assert (team._predict_plans.get("agent_0", team.agents["agent_0"]) is None) == (algo == "br_sac")

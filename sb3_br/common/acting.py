@@ -144,6 +144,34 @@ def actor_plan(learner: OffPolicyAlgorithm) -> list[Layer] | None:
     return plan
 
 
+class Plans:
+    """Each agent's :func:`actor_plan`, kept until its policy or actor is a new object (load,
+    ``set_parameters`` of a whole policy), when it is built again."""
+
+    def __init__(self) -> None:
+        self._cached: dict[str, tuple[object, object, list[Layer] | None]] = {}
+
+    def get(self, name: str, learner: OffPolicyAlgorithm) -> list[Layer] | None:
+        """The plan of agent ``name``'s ``learner`` (``None``: it acts through its policy)."""
+        policy = learner.policy
+        actor = getattr(policy, "actor", None)
+        cached = self._cached.get(name)
+        if cached is None or cached[0] is not policy or cached[1] is not actor:
+            cached = (policy, actor, actor_plan(learner))
+            self._cached[name] = cached
+        return cached[2]
+
+
+def run_plan(plan: list[Layer], batch: np.ndarray) -> np.ndarray:
+    """A plan's actions for a (n, obs_dim) float32 batch: the actor's ``forward`` bit for bit (the same
+    functions on the same input), without its module calls."""
+    h = th.from_numpy(batch)
+    with th.no_grad():
+        for layer in plan:
+            h = layer(h)
+    return h.numpy()
+
+
 class TeamActing:
     """Exploration actions of every agent for one joint step (what ``learn()`` steps the worlds with).
 
@@ -158,21 +186,13 @@ class TeamActing:
         self.n_envs = n_envs
         self.batched = batched
         self._stacked: dict[int, tuple[list[int], _Stacked | None]] = {}  # width -> (its plans' ids, their stack)
-        self._plans: dict[str, tuple[object, object, list[Layer] | None]] = {}
+        self._plans = Plans()
         # observation width -> (a (k, B, width) array torch shares, its k rows as tensors, the agents of the
         # rows, the whole array as one tensor)
         self._inputs: dict[int, tuple[np.ndarray, list[th.Tensor], list[str], th.Tensor]] = {}
 
     def _plan(self, name: str, learner: OffPolicyAlgorithm) -> list[Layer] | None:
-        """The agent's plan, built again when its policy or actor is a new object (load, set_parameters
-        of a whole policy)."""
-        policy = learner.policy
-        actor = getattr(policy, "actor", None)
-        cached = self._plans.get(name)
-        if cached is None or cached[0] is not policy or cached[1] is not actor:
-            cached = (policy, actor, actor_plan(learner))
-            self._plans[name] = cached
-        return cached[2]
+        return self._plans.get(name, learner)
 
     def _input(self, width: int, names: list[str]) -> tuple[np.ndarray, list[th.Tensor], th.Tensor]:
         """The preallocated input of the agents ``names`` (observations of ``width``): an array and, sharing

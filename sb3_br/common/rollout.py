@@ -27,7 +27,7 @@ from stable_baselines3.common.type_aliases import MaybeCallback
 from stable_baselines3.common.utils import configure_logger
 
 from sb3_br.common import checks, compute, remote
-from sb3_br.common.acting import TeamActing
+from sb3_br.common.acting import Plans, TeamActing, run_plan
 from sb3_br.common.agent_view import PendingRows, check_agents_may_leave, store_step
 from sb3_br.common.episodes import RunningEpisodes, record_rollout
 from sb3_br.common.layout import AgentLayout
@@ -72,6 +72,7 @@ class TeamRollout:
     _last_obs: dict[str, np.ndarray] | None
     _pending_rows: dict[str, PendingRows] | None
     _acting: TeamActing | None  # built at the first step (not saved)
+    _predict_plans: Plans | None  # the actors' plans predict() runs (not saved)
     _auto_threads: int | None  # what threads="auto" chose for this learn() (not saved)
     _episodes: RunningEpisodes
     _schedule: TrainSchedule
@@ -94,6 +95,9 @@ class TeamRollout:
         unknown = sorted(set(observation) - set(self.agent_names))
         if missing or unknown:
             raise ValueError(f"observation keys must be {self.agent_names}; missing {missing}, unknown {unknown}.")
+        plans = getattr(self, "_predict_plans", None)
+        if plans is None:
+            plans = self._predict_plans = Plans()
         actions = {}
         for name in self.agent_names:
             learner = self.agents[name]
@@ -102,10 +106,14 @@ class TeamRollout:
             if obs.shape[-len(expected):] != expected:
                 raise ValueError(f"Observation of {name!r} has shape {obs.shape}, expected {expected} or (n, *{expected}).")
             batch = obs.reshape(-1, *expected)
-            # The policy directly, in eval mode (set after every training round), as in _sample_action.
-            with learner.team_rng.scope(numpy=False), th.no_grad():
-                act = learner.policy._predict(th.as_tensor(batch, device=learner.device), deterministic=deterministic)
-            actions[name] = act.cpu().numpy().reshape(*obs.shape[: obs.ndim - len(expected)], *self.action_spaces[name].shape)
+            plan = plans.get(name, learner)
+            if plan is not None:  # TD3's MLP actor: its layers' functions, bit for bit, nothing drawn
+                act = run_plan(plan, np.ascontiguousarray(batch))
+            else:  # the policy directly, in eval mode (set after every training round), as in _sample_action
+                with learner.team_rng.scope(numpy=False), th.no_grad():
+                    act = learner.policy._predict(th.as_tensor(batch, device=learner.device),
+                                                  deterministic=deterministic).cpu().numpy()
+            actions[name] = act.reshape(*obs.shape[: obs.ndim - len(expected)], *self.action_spaces[name].shape)
         return actions
 
     def predict(

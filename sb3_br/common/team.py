@@ -33,7 +33,7 @@ _TEAM_KWARGS = ("seed", "verbose", "tensorboard_log", "device")
 # Team attributes that are rebuilt on load, not saved: the env, the learners (saved one by one) and their
 # handles (workers), the logger, and the (at most B - 1 per agent) transitions waiting for a whole buffer row.
 _NOT_SAVED = ("env", "agents", "_handles", "_logger", "_last_obs", "ep_info_buffer", "_pending_rows", "_acting",
-              "_auto_threads")
+              "_predict_plans", "_auto_threads")
 
 
 def _own_copy(kwargs: dict[str, Any]) -> dict[str, Any]:
