@@ -252,4 +252,73 @@ def test_predict_gives_the_policys_numbers_bit_for_bit(algo):
                 assert got[name].shape == want.shape and got[name].dtype == want.dtype, name
                 assert np.array_equal(got[name], want), (name, shape)
                 assert np.array_equal(learner.team_rng.np_random.get_state()[1], states[name])
-    assert (team._predict_plans.get("agent_0", team.agents["agent_0"]) is None) == (algo == "br_sac")
+    if algo == "br_sac":
+        return
+    # The plan is what answers: the policy's own _predict is not called (but is, once the actor is
+    # hooked or _predict overridden on the instance, which a plan would skip).
+    obs = {name: rng.normal(size=(3, 14)).astype(np.float32) for name in team.agent_names}
+    policy = team.agents["agent_0"].policy
+    calls = []
+    forward = policy.actor.forward
+    policy.actor.forward = lambda o: calls.append(1) or forward(o)  # what the policy path would call
+    team.predict_normalized(obs, deterministic=True)
+    assert calls == []
+    del policy.actor.forward
+    handle = policy.actor.register_forward_hook(lambda module, args, out: out * 0.0)
+    assert not team.predict_normalized(obs, deterministic=True)["agent_0"].any()  # the hook ran
+    handle.remove()
+    policy._predict = lambda o, deterministic=False: th.ones(len(o), 2)
+    assert (team.predict_normalized(obs, deterministic=True)["agent_0"] == 1.0).all()
+
+
+def test_a_deep_copy_of_a_team_acts_and_predicts_with_its_own_weights():
+    """A plan reads the parameters of the actor it was built from: a deep copy of the team (its cached
+    plans copied with it) must not act or predict with the original's weights."""
+    for batched in (False, True):
+        team = _team("br_td3", 2, noise=False)
+        obs = {name: np.full((2, 14), 0.2, np.float32) for name in team.agent_names}
+        active = np.ones((2, 3), dtype=bool)
+        team.predict_normalized(obs, deterministic=True)
+        team._acting = TeamActing(team.agent_names, 2, batched=batched)
+        team._acting.actions(team.agents, obs, active)
+        twin = copy.deepcopy(team)
+        with th.no_grad():
+            for p in twin.agents["agent_0"].actor.parameters():
+                p.mul_(-1.0)
+        want = sample_action(twin.agents["agent_0"], obs["agent_0"], active[:, 0])
+        np.testing.assert_allclose(twin._acting.actions(twin.agents, obs, active)["agent_0"], want, atol=1e-6)
+        assert np.array_equal(twin.predict_normalized(obs, deterministic=True)["agent_0"], want)
+        assert not np.allclose(team.predict_normalized(obs, deterministic=True)["agent_0"], want)
+
+
+def test_batched_stack_follows_loads_replacements_and_new_shapes():
+    """The stack is written again after load_state_dict and after a parameter is replaced by a new one
+    or given new storage; a layer of another shape is acted agent by agent, then stacked anew."""
+    team = _team("br_td3", 2, noise=False)
+    acting = TeamActing(team.agent_names, 2, batched=True)
+    obs = {name: np.random.default_rng(5).normal(size=(2, 14)).astype(np.float32) for name in team.agent_names}
+    active = np.ones((2, 3), dtype=bool)
+    learner = team.agents["agent_1"]
+
+    def check() -> None:
+        got = acting.actions(team.agents, obs, active)
+        for i, name in enumerate(team.agent_names):
+            want = sample_action(team.agents[name], obs[name], active[:, i])
+            np.testing.assert_allclose(got[name], want, rtol=0, atol=1e-6, err_msg=name)
+
+    check()
+    learner.actor.load_state_dict({k: v * 0.5 for k, v in learner.actor.state_dict().items()})
+    check()
+    first = learner.actor.mu[0]
+    first.weight = th.nn.Parameter(first.weight.detach() * -1.0)  # a new Parameter object
+    check()
+    first.bias.data = first.bias.detach() + 1.0  # new storage under the same Parameter
+    check()
+    for name in team.agent_names:  # every agent's first layer widened: one signature again, another stack
+        layer = team.agents[name].actor.mu[0]
+        layer.weight = th.nn.Parameter(th.randn(24, 14) * 0.1)
+        layer.bias = th.nn.Parameter(th.zeros(24))
+        team.agents[name].actor.mu[2].weight = th.nn.Parameter(th.randn(16, 24) * 0.1)
+    check()  # this step agent by agent (the stack no longer fits)
+    check()  # then the new stack
+    assert acting._stacked[14][1] is not None and acting._stacked[14][1].weights[0].shape == (3, 24, 14)

@@ -90,21 +90,34 @@ class _Stacked:
         self._weights_t = [w.transpose(1, 2) for w in self.weights]  # views: the in-place restack shows
         self._stamp: list[int] = []
 
-    def _restack_if_changed(self) -> None:
-        """Stack again where a parameter was trained, loaded or replaced since the last step."""
+    def _restack_if_changed(self) -> bool:
+        """Stack again where a parameter was trained, loaded or replaced since the last step (its
+        version counter, its storage or the tensor itself changed); False where a parameter no
+        longer has the stack's shape (the caller builds another). In-place writes that bypass the
+        version counter (``p.data.copy_(...)``) are not seen: write parameters through
+        ``load_state_dict``/``set_parameters`` or an optimizer, or act with the exact path."""
         tensors = [t for dicts in self._dicts for d in dicts for t in (d["weight"], d["bias"])]
         stamp = [t._version for t in tensors]
         stamp += map(id, tensors)
+        stamp += (t.data_ptr() for t in tensors)
         if stamp == self._stamp:
-            return
+            return True
         for j, (weight, bias) in enumerate(zip(self.weights, self.biases)):
-            th.stack([dicts[j]["weight"] for dicts in self._dicts], out=weight)
-            th.stack([dicts[j]["bias"].unsqueeze(0) for dicts in self._dicts], out=bias)
+            weights = [dicts[j]["weight"] for dicts in self._dicts]
+            biases = [dicts[j]["bias"] for dicts in self._dicts]
+            if any(w.shape != weight.shape[1:] for w in weights) or any(b is None or b.shape != bias.shape[2:]
+                                                                          for b in biases):
+                return False
+            th.stack(weights, out=weight)
+            th.stack([b.unsqueeze(0) for b in biases], out=bias)
         self._stamp = stamp
+        return True
 
-    def forward(self, x: th.Tensor) -> th.Tensor:
-        """(k, B, in) observations -> (k, B, out) actions, one batched call per layer."""
-        self._restack_if_changed()
+    def forward(self, x: th.Tensor) -> th.Tensor | None:
+        """(k, B, in) observations -> (k, B, out) actions, one batched call per layer; ``None`` where
+        the parameters no longer fit the stack."""
+        if not self._restack_if_changed():
+            return None
         h, j = x, 0
         for step in self._steps:
             if step is None:
@@ -120,8 +133,8 @@ def actor_plan(learner: OffPolicyAlgorithm) -> list[Layer] | None:
     SB3's deterministic MLP actor's (another ``_predict``, another extractor or layer, gSDE, a device
     other than the CPU: the team then asks the policy itself).
 
-    The functions hold the layers and read their parameters at each call; a policy or actor replaced
-    as a whole is noticed by :class:`TeamActing`, which builds the plan again.
+    The functions hold the layers and read their parameters at each call; :class:`Plans` checks a plan
+    against its actor at every use and builds it again where the actor changed.
     """
     policy = getattr(learner, "policy", None)
     actor = getattr(policy, "actor", None)
@@ -144,22 +157,49 @@ def actor_plan(learner: OffPolicyAlgorithm) -> list[Layer] | None:
     return plan
 
 
+def _hooked(module: nn.Module) -> bool:
+    """Whether a forward hook would run around ``module`` (a plan would skip it)."""
+    return bool(module._forward_hooks or module._forward_pre_hooks)
+
+
 class Plans:
-    """Each agent's :func:`actor_plan`, kept until its policy or actor is a new object (load,
-    ``set_parameters`` of a whole policy), when it is built again."""
+    """Each agent's :func:`actor_plan`, checked at every use against the actor it was read from.
+
+    It is built again when the policy, the actor, its ``mu`` or one of its layers is another object
+    (``load``, ``set_parameters`` of a whole policy, a layer replaced, a deep copy of the team: a
+    copy's plan would still read the original's parameters); a forward hook, an instance's own
+    ``_predict`` or parameters moved off the CPU send the agent back to its policy. Parameters
+    written in place or replaced one by one are read by the plan at each call.
+    """
 
     def __init__(self) -> None:
-        self._cached: dict[str, tuple[object, object, list[Layer] | None]] = {}
+        # agent -> (policy, actor, the actor's mu layers, their plan)
+        self._cached: dict[str, tuple[object, object, tuple[nn.Module, ...], list[Layer] | None]] = {}
 
     def get(self, name: str, learner: OffPolicyAlgorithm) -> list[Layer] | None:
         """The plan of agent ``name``'s ``learner`` (``None``: it acts through its policy)."""
         policy = learner.policy
         actor = getattr(policy, "actor", None)
         cached = self._cached.get(name)
-        if cached is None or cached[0] is not policy or cached[1] is not actor:
-            cached = (policy, actor, actor_plan(learner))
+        mu = getattr(actor, "mu", None)
+        layers = tuple(mu._modules.values()) if isinstance(mu, nn.Module) else ()
+        if cached is None or cached[0] is not policy or cached[1] is not actor or cached[2] != layers:
+            cached = (policy, actor, layers, actor_plan(learner))
             self._cached[name] = cached
-        return cached[2]
+        plan = cached[3]
+        if plan is None:
+            return None
+        if _hooked(actor) or _hooked(mu) or "_predict" in vars(policy):  # type: ignore[arg-type]
+            return None
+        for fn, layer in zip(plan, layers):
+            params = getattr(fn, "params", None)
+            if params is not None and params is not layer._parameters:  # a copy's plan: the original's dict
+                cached = (policy, actor, layers, actor_plan(learner))
+                self._cached[name] = cached
+                return self.get(name, learner) if cached[3] is not None else None
+            if _hooked(layer) or (params is not None and params["weight"].device.type != "cpu"):
+                return None
+        return plan
 
 
 def run_plan(plan: list[Layer], batch: np.ndarray) -> np.ndarray:
@@ -246,10 +286,13 @@ class TeamActing:
                     for k, name in enumerate(names):  # the one copy of the step's observations torch reads
                         array[k] = obs[name]
                     stacked = self._stack(width, [plan for _, plan in group]) if self.batched else None
-                    if stacked is not None:  # (k, B, d): its own conversion back, a row per agent
-                        rows = stacked.forward(whole).numpy()
+                    out = stacked.forward(whole) if stacked is not None else None
+                    if out is not None:  # (k, B, d): its own conversion back, a row per agent
+                        rows = out.numpy()
                         acted.update((name, rows[k]) for k, name in enumerate(names))
                         continue
+                    if stacked is not None:  # a parameter of another shape: stacked anew next step
+                        del self._stacked[width]
                     for h, (name, plan) in zip(inputs, group):
                         for layer in plan:
                             h = layer(h)
