@@ -151,10 +151,17 @@ def _list_study_reports(app: Any, docname: str, source: list[str]) -> None:
         source[0] = source[0].replace(REPORTS_MARKER, "\n".join(study_reports(Path(app.srcdir))))
 
 
+def _reread_results(app: Any, env: Any, added: set[str], changed: set[str], removed: set[str]) -> list[str]:
+    """Read the results page at every build: its toctree lists the reports present, and an incremental
+    build would otherwise keep the list of the build that first read it (a new report: "not in any toctree")."""
+    return ["results"]
+
+
 def setup(app: Any) -> None:
     """Register the docstring hooks, the study reports' listing and the ``autoall`` and ``markdown-docstring`` directives."""
     app.connect("autodoc-process-docstring", _end_field_lists)
     app.connect("autodoc-process-docstring", _markdown_modules)
     app.connect("source-read", _list_study_reports)
+    app.connect("env-get-outdated", _reread_results)
     app.add_directive("autoall", AutoAll)
     app.add_directive("markdown-docstring", MarkdownDocstring)
