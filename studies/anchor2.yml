@@ -4,8 +4,9 @@
 # MADDPG and MASAC as references, on the easy, collection3 and spread settings, 8 seeds.
 # The variants are stage 1's best two by its paired report (docs/anchor/anchor.md): lambda = 100 with
 # br_leader_gradient off (final return +10.90 [+3.38, +18.06] over 10 seeds, the first interval to
-# exclude 0) and lambda = 100 (final success +0.043 [+0.000, +0.077], 9 of 10 seeds ahead); revise them
-# before the first run if br_target stored (stage 1b, still running) or lambda = 1 changes the order.
+# exclude 0) and lambda = 100 (final success +0.043 [+0.000, +0.077], 9 of 10 seeds ahead). Stage 1b's
+# br_target stored (10 seeds) showed no measurable difference and did not change the order; lambda = 1
+# was not run before stage 2 started.
 # Cells that the benchmark or stage 1 already ran with exactly these settings are copied from their
 # records ('reuse'), not trained again.
 #
