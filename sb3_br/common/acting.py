@@ -157,9 +157,42 @@ def actor_plan(learner: OffPolicyAlgorithm) -> list[Layer] | None:
     return plan
 
 
-def _hooked(module: nn.Module) -> bool:
-    """Whether a forward hook would run around ``module`` (a plan would skip it)."""
-    return bool(module._forward_hooks or module._forward_pre_hooks)
+class _Entry:
+    """One agent's cached plan and the objects it was read from."""
+
+    __slots__ = ("actor", "first", "layers", "modules", "mu", "plan", "policy")
+
+    def __init__(self, learner: OffPolicyAlgorithm) -> None:
+        self.policy = learner.policy
+        self.actor = getattr(self.policy, "actor", None)
+        self.mu = getattr(self.actor, "mu", None)
+        self.layers = tuple(self.mu._modules.values()) if isinstance(self.mu, nn.Module) else ()
+        self.modules = (self.actor, self.mu, *self.layers)
+        self.plan = actor_plan(learner)
+        # The first linear layer and its function: a deep copy of the team copies the layer, not the
+        # function, whose parameters are then the original's.
+        self.first = next(((fn, layer) for fn, layer in zip(self.plan or [], self.layers) if hasattr(fn, "params")),
+                          None)
+
+    def fits(self, policy: object) -> bool:
+        """Whether the plan was read from ``policy``'s actor as it is now (submodules read from
+        ``_modules``: ``nn.Module.__getattr__`` costs more than the rest of the check)."""
+        if policy is not self.policy or self.mu is None:
+            return policy is self.policy and getattr(policy, "actor", None) is self.actor
+        return (policy._modules.get("actor") is self.actor  # type: ignore[attr-defined]
+                and self.actor._modules.get("mu") is self.mu  # type: ignore[union-attr]
+                and tuple(self.mu._modules.values()) == self.layers
+                and (self.first is None or self.first[0].params is self.first[1]._parameters))  # type: ignore[attr-defined]
+
+    def usable(self) -> bool:
+        """Whether the plan answers for the policy now: no forward hook it would skip, no ``_predict``
+        of the instance's own, parameters on the CPU."""
+        if "_predict" in vars(self.policy):
+            return False
+        for module in self.modules:
+            if module._forward_hooks or module._forward_pre_hooks:  # type: ignore[union-attr]
+                return False
+        return self.first is None or self.first[0].params["weight"].is_cpu  # type: ignore[attr-defined]
 
 
 class Plans:
@@ -173,33 +206,14 @@ class Plans:
     """
 
     def __init__(self) -> None:
-        # agent -> (policy, actor, the actor's mu layers, their plan)
-        self._cached: dict[str, tuple[object, object, tuple[nn.Module, ...], list[Layer] | None]] = {}
+        self._cached: dict[str, _Entry] = {}
 
     def get(self, name: str, learner: OffPolicyAlgorithm) -> list[Layer] | None:
         """The plan of agent ``name``'s ``learner`` (``None``: it acts through its policy)."""
-        policy = learner.policy
-        actor = getattr(policy, "actor", None)
-        cached = self._cached.get(name)
-        mu = getattr(actor, "mu", None)
-        layers = tuple(mu._modules.values()) if isinstance(mu, nn.Module) else ()
-        if cached is None or cached[0] is not policy or cached[1] is not actor or cached[2] != layers:
-            cached = (policy, actor, layers, actor_plan(learner))
-            self._cached[name] = cached
-        plan = cached[3]
-        if plan is None:
-            return None
-        if _hooked(actor) or _hooked(mu) or "_predict" in vars(policy):  # type: ignore[arg-type]
-            return None
-        for fn, layer in zip(plan, layers):
-            params = getattr(fn, "params", None)
-            if params is not None and params is not layer._parameters:  # a copy's plan: the original's dict
-                cached = (policy, actor, layers, actor_plan(learner))
-                self._cached[name] = cached
-                return self.get(name, learner) if cached[3] is not None else None
-            if _hooked(layer) or (params is not None and params["weight"].device.type != "cpu"):
-                return None
-        return plan
+        entry = self._cached.get(name)
+        if entry is None or not entry.fits(learner.policy):
+            entry = self._cached[name] = _Entry(learner)
+        return entry.plan if entry.plan is not None and entry.usable() else None
 
 
 def run_plan(plan: list[Layer], batch: np.ndarray) -> np.ndarray:
