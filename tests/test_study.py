@@ -331,3 +331,20 @@ def test_settings_flag_trains_only_the_named_settings(tmp_path: pathlib.Path, ca
     assert "| other | br_td3-d | 2 |" in out and "| static |" not in out and "To train: 4 cell(s)" in out
     err = _error(["study", "--config", str(path), "--plan", "--settings", "stattic"], capsys)
     assert "--settings: 'stattic' is not a setting of" in err and "known: static, other" in err
+
+
+def test_a_table_study_finds_the_settings_without_a_success_flag(tmp_path: pathlib.Path):
+    """A table study's paired report leaves success out where the world reports none (mpe2's spread):
+    the settings are found from one step of each evaluation env, nothing written."""
+    from sb3_br.zoo.study import settings_without_success_flag
+
+    spread = {"name": "spread", "env": "SimpleSpread-v3", "env_kwargs": {"max_cycles": 5},
+              "eval_env_kwargs": {"max_cycles": 5}}
+    path = _study(tmp_path, budget=0.02)  # enough transitions for spread's evaluations (nothing runs)
+    data = yaml.safe_load(path.read_text())
+    data["settings"].append(spread)
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    study = load_study(path)
+    specs = plan_study(study, StudyOptions(config=str(path), out=str(tmp_path / "out")))
+    assert settings_without_success_flag(study, specs) == {"spread"}
+    assert not (tmp_path / "out").exists()

@@ -657,6 +657,25 @@ def _has_success_flag(env: Any) -> bool:
     return "success" in team_env.step(actions).infos.get(team_env.agents[0], {})
 
 
+def settings_without_success_flag(study: Study, specs: list[RunSpec]) -> set[str]:
+    """The settings whose evaluation env reports no success (one random step in each; nothing is
+    written): a table study's paired report shows '—' for their success metrics and states the
+    detectable difference in return, as the benchmark's does from its random-team records."""
+    found = set()
+    for setting in study.settings:
+        cfg = next((s.cfg for s in specs if s.setting == setting.name), None)
+        if cfg is None:
+            continue
+        env, eval_env, _ = make_envs(cfg, seed=0)
+        if not _has_success_flag(eval_env):
+            found.add(setting.name)
+        for e in (env, eval_env):
+            close = getattr(e, "close", None)
+            if callable(close):
+                close()
+    return found
+
+
 def random_baselines(study: Study, specs: list[RunSpec], records: pathlib.Path) -> None:
     """Measure the random team's return once per setting (its evaluation env, seed 0's goals) into
     ``{records}/{setting}/random.json``, unless it is there with the same env settings."""
@@ -728,7 +747,8 @@ def run_study(opts: StudyOptions) -> dict[str, pathlib.Path]:
         from sb3_br.zoo.stats import learning_curves_figure
 
         text = study_table(study, specs, records)
-        text += "\n" + paired_report(study, records) + "\n" + diagnostics_table(study, records)
+        text += ("\n" + paired_report(study, records, settings_without_success_flag(study, specs)) + "\n"
+                 + diagnostics_table(study, records))
         written = {}
         if study.compare == "table1":
             from sb3_br.zoo.paper_compare import comparison_figure, comparison_table, variant_rows
