@@ -4,6 +4,9 @@
 # with br_td3-d seed by seed (the report's paired section).
 #
 #   sb3-br study --config studies/ablation.yml --records docs/results/ablation --n-jobs 2
+# Rows of br_td3 that mean the paper's method name `br_anchor: 0, br_leader_gradient: true`: the zoo's
+# cooperative br_td3 entries train the anchored best response by default (docs/results_studies.md,
+# "Which best response the zoo trains"); a record leaves paper-valued options out of its settings.
 name: ablation
 report: table
 seeds: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9]
@@ -17,7 +20,7 @@ final_eval_episodes: 200
 settings:
   - {name: collection3, env: Collection3-v0}
 variants:
-  - {name: br_td3-d, algo: br_td3-d}
-  - {name: br_td3-d.no_native_critic, algo: br_td3-d, hyperparams: {use_native_critic: false}}
-  - {name: br_td3-d.no_best_response, algo: br_td3-d, hyperparams: {use_best_response: false}}
+  - {name: br_td3-d, algo: br_td3-d, hyperparams: {br_anchor: 0, br_leader_gradient: true}}
+  - {name: br_td3-d.no_native_critic, algo: br_td3-d, hyperparams: {br_anchor: 0, br_leader_gradient: true, use_native_critic: false}}
+  - {name: br_td3-d.no_best_response, algo: br_td3-d, hyperparams: {br_anchor: 0, br_leader_gradient: true, use_best_response: false}}
   - {name: itd3, algo: itd3}

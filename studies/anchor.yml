@@ -9,6 +9,9 @@
 # settings and on br-SAC-d) is added once stage 1 decides.
 #
 #   sb3-br study --config studies/anchor.yml --records docs/results/anchor --n-jobs 2
+# Rows of br_td3 that mean the paper's method name `br_anchor: 0, br_leader_gradient: true`: the zoo's
+# cooperative br_td3 entries train the anchored best response by default (docs/results_studies.md,
+# "Which best response the zoo trains"); a record leaves paper-valued options out of its settings.
 name: anchor
 report: table
 seeds: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9]
@@ -22,12 +25,12 @@ reuse: [../docs/results/ablation]
 settings:
   - {name: collection3, env: Collection3-v0}
 variants:
-  - {name: br_td3-d, algo: br_td3-d}
-  - {name: br_td3-d.anchor=10, algo: br_td3-d, hyperparams: {br_anchor: 10}}
-  - {name: br_td3-d.anchor=1, algo: br_td3-d, hyperparams: {br_anchor: 1}}
-  - {name: br_td3-d.anchor=100, algo: br_td3-d, hyperparams: {br_anchor: 100}}
-  - {name: br_td3-d.anchor=bc, algo: br_td3-d, hyperparams: {br_anchor: bc}}
+  - {name: br_td3-d, algo: br_td3-d, hyperparams: {br_anchor: 0, br_leader_gradient: true}}
+  - {name: br_td3-d.anchor=10, algo: br_td3-d, hyperparams: {br_anchor: 10, br_leader_gradient: true}}
+  - {name: br_td3-d.anchor=1, algo: br_td3-d, hyperparams: {br_anchor: 1, br_leader_gradient: true}}
+  - {name: br_td3-d.anchor=100, algo: br_td3-d, hyperparams: {br_anchor: 100, br_leader_gradient: true}}
+  - {name: br_td3-d.anchor=bc, algo: br_td3-d, hyperparams: {br_anchor: bc, br_leader_gradient: true}}
   - {name: br_td3-d.anchor=100.leader=off, algo: br_td3-d, hyperparams: {br_anchor: 100, br_leader_gradient: false}}
-  - {name: br_td3-d.anchor=100.target=stored, algo: br_td3-d, hyperparams: {br_anchor: 100, br_target: stored}}
+  - {name: br_td3-d.anchor=100.target=stored, algo: br_td3-d, hyperparams: {br_anchor: 100, br_leader_gradient: true, br_target: stored}}
   - {name: itd3, algo: itd3}
   - {name: maddpg, algo: maddpg}

@@ -11,6 +11,9 @@
 # records ('reuse'), not trained again.
 #
 #   sb3-br study --config studies/anchor2.yml --records docs/results/anchor2 --n-jobs 2
+# Rows of br_td3 that mean the paper's method name `br_anchor: 0, br_leader_gradient: true`: the zoo's
+# cooperative br_td3 entries train the anchored best response by default (docs/results_studies.md,
+# "Which best response the zoo trains"); a record leaves paper-valued options out of its settings.
 name: anchor2
 report: table
 seeds: [0, 1, 2, 3, 4, 5, 6, 7]
@@ -25,9 +28,9 @@ settings:
   - {name: collection3, env: Collection3-v0}
   - {name: spread, env: SimpleSpread-v3}
 variants:
-  - {name: br_td3-d, algo: br_td3-d}
+  - {name: br_td3-d, algo: br_td3-d, hyperparams: {br_anchor: 0, br_leader_gradient: true}}
   - {name: br_td3-d.anchor=100.leader=off, algo: br_td3-d, hyperparams: {br_anchor: 100, br_leader_gradient: false}}
-  - {name: br_td3-d.anchor=100, algo: br_td3-d, hyperparams: {br_anchor: 100}}
+  - {name: br_td3-d.anchor=100, algo: br_td3-d, hyperparams: {br_anchor: 100, br_leader_gradient: true}}
   - {name: br_sac-d, algo: br_sac-d}
   - {name: br_sac-d.anchor=100.leader=off, algo: br_sac-d, hyperparams: {br_anchor: 100, br_leader_gradient: false},
      paired_with: br_sac-d}

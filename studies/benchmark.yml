@@ -5,6 +5,9 @@
 # profiles; sb3_br/zoo/stats.py), normalized by a random team measured once per setting.
 #
 #   sb3-br study --config studies/benchmark.yml --records docs/results/benchmark --n-jobs 2
+# Rows of br_td3 that mean the paper's method name `br_anchor: 0, br_leader_gradient: true`: the zoo's
+# cooperative br_td3 entries train the anchored best response by default (docs/results_studies.md,
+# "Which best response the zoo trains"); a record leaves paper-valued options out of its settings.
 name: benchmark
 report: benchmark
 seeds: [0, 1, 2, 3, 4, 5, 6, 7]
@@ -31,8 +34,8 @@ settings:
   - {name: vmas_balance, env: VmasBalance-v0}
   - {name: vmas_give_way, env: VmasGiveWay-v0}
 variants:
-  - {name: br_td3-d, algo: br_td3-d}
-  - {name: br_td3-n, algo: br_td3-n}
+  - {name: br_td3-d, algo: br_td3-d, hyperparams: {br_anchor: 0, br_leader_gradient: true}}
+  - {name: br_td3-n, algo: br_td3-n, hyperparams: {br_anchor: 0, br_leader_gradient: true}}
   - {name: br_sac-d, algo: br_sac-d}
   - {name: br_sac-n, algo: br_sac-n}
   - {name: maddpg, algo: maddpg}

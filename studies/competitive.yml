@@ -6,6 +6,9 @@
 # Eq. 14), MADDPG and ITD3. The report: each team's final return, mean and 95% interval over seeds.
 #
 #   sb3-br study --config studies/competitive.yml --records docs/results/competitive --n-jobs 2
+# Rows of br_td3 that mean the paper's method name `br_anchor: 0, br_leader_gradient: true`: the zoo's
+# cooperative br_td3 entries train the anchored best response by default (docs/results_studies.md,
+# "Which best response the zoo trains"); a record leaves paper-valued options out of its settings.
 name: competitive
 report: teams
 seeds: [0, 1, 2, 3, 4]
@@ -16,8 +19,8 @@ settings:
   # Three predators (one shared reward) against one faster prey.
   - {name: tag, env: SimpleTag-v3}
 variants:
-  - {name: br_td3-d.zero_sum, algo: br_td3-d, hyperparams: {opponents: zero_sum}}
-  - {name: br_td3-d.general_sum, algo: br_td3-d, hyperparams: {opponents: general_sum}}
-  - {name: br_td3-d.one_team, algo: br_td3-d, hyperparams: {teams: null}}
+  - {name: br_td3-d.zero_sum, algo: br_td3-d, hyperparams: {br_anchor: 0, br_leader_gradient: true, opponents: zero_sum}}
+  - {name: br_td3-d.general_sum, algo: br_td3-d, hyperparams: {br_anchor: 0, br_leader_gradient: true, opponents: general_sum}}
+  - {name: br_td3-d.one_team, algo: br_td3-d, hyperparams: {br_anchor: 0, br_leader_gradient: true, teams: null}}
   - {name: maddpg, algo: maddpg}
   - {name: itd3, algo: itd3}

@@ -5,6 +5,9 @@
 # team's final return, mean and 95% interval over seeds.
 #
 #   sb3-br study --config studies/consensus.yml --records docs/results/consensus --n-jobs 2
+# Rows of br_td3 that mean the paper's method name `br_anchor: 0, br_leader_gradient: true`: the zoo's
+# cooperative br_td3 entries train the anchored best response by default (docs/results_studies.md,
+# "Which best response the zoo trains"); a record leaves paper-valued options out of its settings.
 name: consensus
 report: teams
 seeds: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9]
@@ -20,5 +23,5 @@ final_eval_episodes: 200
 settings:
   - {name: collection3, env: Collection3-v0}
 variants:
-  - {name: br_td3-d, algo: br_td3-d}
-  - {name: br_td3-d.consensus=1, algo: br_td3-d, hyperparams: {br_consensus: 1.0}}
+  - {name: br_td3-d, algo: br_td3-d, hyperparams: {br_anchor: 0, br_leader_gradient: true}}
+  - {name: br_td3-d.consensus=1, algo: br_td3-d, hyperparams: {br_anchor: 0, br_leader_gradient: true, br_consensus: 1.0}}

@@ -6,6 +6,9 @@
 # (br-TD3 only; 'paper_min' is Eq. 14 as printed), Gaussian exploration noise 0.1.
 #
 #   sb3-br study --config studies/sensitivity.yml --records docs/results/sensitivity --n-jobs 2
+# Rows of br_td3 that mean the paper's method name `br_anchor: 0, br_leader_gradient: true`: the zoo's
+# cooperative br_td3 entries train the anchored best response by default (docs/results_studies.md,
+# "Which best response the zoo trains"); a record leaves paper-valued options out of its settings.
 name: sensitivity
 description: >-
   Each variant changes one setting of the static-goal protocol; the first row of each algorithm is
@@ -23,13 +26,13 @@ settings:
   - name: static
     env: CooperativeCollectionStatic-v0
 variants:
-  - {name: br_td3-d, algo: br_td3-d}
-  - {name: br_td3-d.goal_radius=0.05, algo: br_td3-d, env_kwargs: {goal_radius: 0.05}}
-  - {name: br_td3-d.goal_radius=0.1, algo: br_td3-d, env_kwargs: {goal_radius: 0.1}}
-  - {name: br_td3-d.gradient_steps=25, algo: br_td3-d, hyperparams: {gradient_steps: 25}}
-  - {name: br_td3-d.force_scaling=dt, algo: br_td3-d, env_kwargs: {force_scaling: dt}}
-  - {name: br_td3-d.cost_estimate=paper_min, algo: br_td3-d, hyperparams: {cost_estimate: paper_min}}
-  - {name: br_td3-d.noise_std=0.3, algo: br_td3-d, hyperparams: {noise_std: 0.3}}
+  - {name: br_td3-d, algo: br_td3-d, hyperparams: {br_anchor: 0, br_leader_gradient: true}}
+  - {name: br_td3-d.goal_radius=0.05, algo: br_td3-d, hyperparams: {br_anchor: 0, br_leader_gradient: true}, env_kwargs: {goal_radius: 0.05}}
+  - {name: br_td3-d.goal_radius=0.1, algo: br_td3-d, hyperparams: {br_anchor: 0, br_leader_gradient: true}, env_kwargs: {goal_radius: 0.1}}
+  - {name: br_td3-d.gradient_steps=25, algo: br_td3-d, hyperparams: {br_anchor: 0, br_leader_gradient: true, gradient_steps: 25}}
+  - {name: br_td3-d.force_scaling=dt, algo: br_td3-d, hyperparams: {br_anchor: 0, br_leader_gradient: true}, env_kwargs: {force_scaling: dt}}
+  - {name: br_td3-d.cost_estimate=paper_min, algo: br_td3-d, hyperparams: {br_anchor: 0, br_leader_gradient: true, cost_estimate: paper_min}}
+  - {name: br_td3-d.noise_std=0.3, algo: br_td3-d, hyperparams: {br_anchor: 0, br_leader_gradient: true, noise_std: 0.3}}
   - {name: maddpg, algo: maddpg}
   - {name: maddpg.goal_radius=0.05, algo: maddpg, env_kwargs: {goal_radius: 0.05}}
   - {name: maddpg.goal_radius=0.1, algo: maddpg, env_kwargs: {goal_radius: 0.1}}

@@ -348,3 +348,25 @@ def test_a_table_study_finds_the_settings_without_a_success_flag(tmp_path: pathl
     specs = plan_study(study, StudyOptions(config=str(path), out=str(tmp_path / "out")))
     assert settings_without_success_flag(study, specs) == {"spread"}
     assert not (tmp_path / "out").exists()
+
+
+def test_paper_valued_br_options_leave_a_cells_settings_unchanged(tmp_path: pathlib.Path):
+    """A variant that names the best-response options at the paper's values is the run that leaves them
+    out (the same stored settings, so records made before the zoo's cooperative entries set other
+    values keep matching); any other value stays in the settings."""
+    from sb3_br.zoo.reproduce import without_paper_br_options
+
+    paper = {"br_anchor": 0, "br_leader_gradient": True, "br_target": "br"}
+    variants = [{"name": "plain", "algo": "br_td3-d"},
+                {"name": "named", "algo": "br_td3-d", "hyperparams": paper},
+                {"name": "float", "algo": "br_td3-d", "hyperparams": {"br_anchor": 0.0}},
+                {"name": "anchored", "algo": "br_td3-d", "hyperparams": {"br_anchor": 100, "br_leader_gradient": False}}]
+    path = _study(tmp_path, variants=variants)
+    specs = {s.column.label: s for s in plan_study(load_study(path), StudyOptions(config=str(path), out=str(tmp_path)))}
+    hyper = {label: spec.stored_settings()["hyperparams"] for label, spec in specs.items()}
+    assert hyper["named"] == hyper["plain"] == hyper["float"] and "br_anchor" not in hyper["plain"]
+    assert hyper["anchored"] == {**hyper["plain"], "br_anchor": 100, "br_leader_gradient": False}
+    assert specs["named"].cfg.hyperparams["br_anchor"] == 0  # the run itself still gets what the file says
+    # Types count: True == 1 and False == 0 in Python, but neither is the paper's value of another key.
+    assert without_paper_br_options({"br_anchor": False, "br_leader_gradient": 1, "br_target": "stored"}) == {
+        "br_anchor": False, "br_leader_gradient": 1, "br_target": "stored"}

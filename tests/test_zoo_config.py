@@ -257,3 +257,33 @@ def test_every_shipped_entry_is_within_the_ranges(algo):
     for env_key in read_yaml(CONFIG_DIR / f"{algo}.yml"):
         if env_key != "default":
             load_run_config(algo, env_key)  # validates every key of the entry, and of the default it extends
+
+
+# The entries where br-TD3 defaults to the anchored best response without the leader gradient
+# (docs/results_studies.md, "Which best response the zoo trains"); everywhere else the paper's method.
+ANCHORED_ENTRIES = ["EasyCollection-v0", "Collection3-v0", "SimpleSpread-v3", "VmasNavigation-v0", "VmasBalance-v0",
+                    "VmasTransport-v0", "VmasGiveWay-v0"]
+PAPER_ENTRIES = ["CooperativeCollection-v0", "CooperativeCollectionStatic-v0", "CooperativeNavigation-v0",
+                 "SimpleAdversary-v3", "SimpleTag-v3"]
+
+
+@pytest.mark.parametrize("env_key", ANCHORED_ENTRIES + PAPER_ENTRIES)
+def test_br_td3_entries_anchor_the_best_response_only_in_the_benchmark_settings(env_key):
+    """br_td3's cooperative benchmark entries (and the VMAS ones, which share their learner settings)
+    train λ = 100 with the leader gradient off; the paper's protocol (Table 1), the default entry and
+    the competitive worlds keep the paper's method, and br_sac keeps it everywhere."""
+    anchored = env_key in ANCHORED_ENTRIES
+    hp = load_run_config("br_td3", env_key).hyperparams
+    assert (hp.get("br_anchor"), hp.get("br_leader_gradient")) == ((100, False) if anchored else (None, None))
+    assert "br_anchor" not in load_run_config("br_sac", env_key).hyperparams
+    assert "br_leader_gradient" not in load_run_config("br_sac", env_key).hyperparams
+
+
+def test_the_anchored_entry_reaches_every_learner():
+    """``sb3-br train --algo br_td3 --env Collection3-v0`` builds learners with the entry's options,
+    and ``-params`` gives the paper's method back."""
+    for overrides, expected in (({}, (100, False)), ({"br_anchor": 0, "br_leader_gradient": True}, (0, True))):
+        cfg = load_run_config("br_td3", "Collection3-v0", hyperparams={"n_envs": 2, **overrides})
+        train, _, _ = make_envs(cfg, seed=0)
+        model = make_model(cfg, train, seed=0, verbose=0, device="cpu")
+        assert {(a.br_anchor, a.br_leader_gradient) for a in model.agents.values()} == {expected}

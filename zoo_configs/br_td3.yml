@@ -56,7 +56,8 @@ default:
 # Every algorithm's file holds the same learner settings for them (an update round every 8
 # transitions summed over the worlds, i.e. one per joint step of 8 worlds, with 4 gradient steps:
 # half a gradient step per transition, 100 times the protocol's rate); only each algorithm's own
-# keys differ (exploration noise for deterministic actors, ent_coef for SAC-style ones, br_mode).
+# keys differ (exploration noise for deterministic actors, ent_coef for SAC-style ones, br_mode;
+# here also br_anchor and br_leader_gradient, the anchored best response the studies chose).
 # One greedy evaluation of 10 episodes on one world every `eval_every_episodes` episodes.
 
 # The easy preset of sb3_br/presets.py (EASY_WORLD, EASY_N_ENVS, EASY_LEARNER): two agents, a fixed
@@ -90,6 +91,12 @@ EasyCollection-v0:
   noise_std: 0.3
   # The column (br_td3-d / br_td3-n) sets br_mode; dyadic (Eq. 18) when trained by name.
   br_mode: dyadic
+  # The anchored best response without the leader gradient (docs/algorithms.md, "Anchored best
+  # response"; docs/deviations.md, Eq. 18 and step 6): the zoo's default in the cooperative settings
+  # of the benchmark, chosen by the anchor studies (docs/results_studies.md). The paper's method, and
+  # the Python default: br_anchor: 0, br_leader_gradient: true.
+  br_anchor: 100
+  br_leader_gradient: false
 
 # Three agents, a static goal layout drawn from each run's seed, goal radius 0.1 in a 0.5 arena,
 # 100-step episodes; 30,000 timesteps, 15 evaluations. When the setting was chosen (seed 0, the final
@@ -122,6 +129,12 @@ Collection3-v0:
   noise_std: 0.1
   # The column (br_td3-d / br_td3-n) sets br_mode; dyadic (Eq. 18) when trained by name.
   br_mode: dyadic
+  # The anchored best response without the leader gradient (docs/algorithms.md, "Anchored best
+  # response"; docs/deviations.md, Eq. 18 and step 6): the zoo's default in the cooperative settings
+  # of the benchmark, chosen by the anchor studies (docs/results_studies.md). The paper's method, and
+  # the Python default: br_anchor: 0, br_leader_gradient: true.
+  br_anchor: 100
+  br_leader_gradient: false
 
 # mpe2's simple_spread_v3 (3 agents, 3 landmarks, 25-step episodes, local_ratio 0.5) with continuous
 # actions; no success flag: the benchmark ranks it on the normalized return. 25,000 timesteps, 25 evaluations.
@@ -148,6 +161,12 @@ SimpleSpread-v3:
   noise_std: 0.1
   # The column (br_td3-d / br_td3-n) sets br_mode; dyadic (Eq. 18) when trained by name.
   br_mode: dyadic
+  # The anchored best response without the leader gradient (docs/algorithms.md, "Anchored best
+  # response"; docs/deviations.md, Eq. 18 and step 6): the zoo's default in the cooperative settings
+  # of the benchmark, chosen by the anchor studies (docs/results_studies.md). The paper's method, and
+  # the Python default: br_anchor: 0, br_leader_gradient: true.
+  br_anchor: 100
+  br_leader_gradient: false
 
 # mpe2's competitive worlds with continuous actions (studies/competitive.yml), the same learner
 # settings as SimpleSpread-v3 but on one world; no success flag. simple_adversary_v3 (N=2): one adversary
@@ -249,6 +268,12 @@ VmasNavigation-v0: &vmas
   noise_type: normal
   noise_std: 0.1
   br_mode: dyadic
+  # The anchored best response without the leader gradient (docs/algorithms.md, "Anchored best
+  # response"; docs/deviations.md, Eq. 18 and step 6): the zoo's default in the cooperative settings
+  # of the benchmark, chosen by the anchor studies (docs/results_studies.md). The paper's method, and
+  # the Python default: br_anchor: 0, br_leader_gradient: true.
+  br_anchor: 100
+  br_leader_gradient: false
 
 # Three agents carry a package (mass 5) on a line to its goal; it must not fall.
 VmasBalance-v0:

@@ -126,6 +126,23 @@ class ReproduceOptions:
         return pathlib.Path(self.records) if self.records is not None else pathlib.Path(self.out, RECORDS_DIR)
 
 
+# The best-response options whose Python defaults are the paper's method (docs/algorithms.md,
+# "Anchored best response"). The zoo's cooperative br_td3 entries set other values, so a study row that
+# means the paper's method names these values; a run that names them is the run that left them out,
+# and the records made before they were named keep matching.
+PAPER_BR_OPTIONS: dict[str, Any] = {"br_anchor": 0, "br_leader_gradient": True, "br_target": "br"}
+
+
+def without_paper_br_options(hyperparams: dict[str, Any]) -> dict[str, Any]:
+    """``hyperparams`` without the keys of :data:`PAPER_BR_OPTIONS` that hold the paper's value."""
+    def paper_valued(key: str, value: Any) -> bool:
+        paper = PAPER_BR_OPTIONS[key]
+        # Types first: True == 1 and False == 0 in Python, and neither is the paper's value of another key.
+        same_kind = type(value) is type(paper) or (type(paper) is int and type(value) is float)
+        return same_kind and value == paper
+    return {k: v for k, v in hyperparams.items() if not (k in PAPER_BR_OPTIONS and paper_valued(k, v))}
+
+
 @dataclass
 class RunSpec:
     """One cell of the grid: column, setting, seed, its run folder, its full settings and its records folder."""
@@ -149,9 +166,10 @@ class RunSpec:
         return summary_path(self.records, self.setting, self.column.label, self.seed)
 
     def settings(self) -> dict[str, Any]:
-        """What must match for a finished run to count (stored in its ``done.json``)."""
+        """What must match for a finished run to count (stored in its ``done.json``): the hyperparameters
+        less the best-response options at the paper's values (:func:`without_paper_br_options`)."""
         return {"label": self.column.label, "algo": self.cfg.algo, "env_key": self.cfg.env_key, "seed": self.seed,
-                "hyperparams": self.cfg.hyperparams}
+                "hyperparams": without_paper_br_options(self.cfg.hyperparams)}
 
     def stored_settings(self) -> dict[str, Any]:
         """:meth:`settings` as a JSON file holds them (tuples as lists): what a stored record is compared with."""
