@@ -322,3 +322,19 @@ def test_batched_stack_follows_loads_replacements_and_new_shapes():
     check()  # this step agent by agent (the stack no longer fits)
     check()  # then the new stack
     assert acting._stacked[14][1] is not None and acting._stacked[14][1].weights[0].shape == (3, 24, 14)
+
+
+@pytest.mark.parametrize(("k", "n", "width"), [(2, 3, 14), (3, 1, 5), (1, 7, 9)])
+def test_every_agents_input_row_starts_on_its_own_boundary(k, n, width):
+    """The step's input rows start on 64-byte boundaries, as arrays of their own do: on some CPUs a
+    matrix product's last bits depend on where its input lies (test above, 3 worlds of 14 numbers)."""
+    from sb3_br.common.acting import ALIGNMENT, _aligned_rows
+
+    rows = _aligned_rows(k, n, width)
+    assert rows.shape == (k, n, width) and rows.dtype == np.float32 and not rows.any()
+    tensor = th.from_numpy(rows)
+    for i in range(k):
+        assert rows[i].flags["C_CONTIGUOUS"] and rows[i].ctypes.data % ALIGNMENT == 0
+        assert tensor[i].is_contiguous() and tensor[i].data_ptr() % ALIGNMENT == 0
+    rows[0] = 1.0
+    assert not rows[1:].any()  # padding keeps the rows apart

@@ -30,6 +30,11 @@ def finite(low: float, high: float) -> st.SearchStrategy[float]:
     return st.floats(low, high, allow_nan=False, allow_infinity=False)
 
 
+def finite32(low: float, high: float) -> st.SearchStrategy[float]:
+    """Finite floats a float32 array holds exactly (hypothesis refuses elements that float32 would round)."""
+    return st.floats(low, high, allow_nan=False, allow_infinity=False, width=32)
+
+
 @st.composite
 def world_settings(draw: st.DrawFn) -> dict[str, Any]:
     """Valid settings of a small world, anywhere in the accepted ranges (the extremes included)."""
@@ -135,7 +140,7 @@ def test_valid_settings_step_to_finite_well_formed_output(kind: str, settings_: 
     obs, _ = env.reset(seed=seed)
     shape = (2,) if kind == "single" else (env.num_envs, 2)
     for _ in range(3):
-        actions = {a: data.draw(hnp.arrays(np.float32, shape, elements=finite(-1.0, 1.0).map(np.float32)))
+        actions = {a: data.draw(hnp.arrays(np.float32, shape, elements=finite32(-1.0, 1.0)))
                    for a in env.possible_agents}  # fmt: skip
         if kind == "single" and not env.agents:
             obs, _ = env.reset()
@@ -180,8 +185,8 @@ def bad_action(shape: tuple[int, ...]) -> st.SearchStrategy[Any]:
         with_one(NON_FINITE),
         with_one(outside),
         hnp.arrays(hnp.scalar_dtypes().filter(lambda d: d.kind not in "iuf"), shape),
-        hnp.arrays(np.float32, shape, elements=good.map(np.float32)).map(lambda a: a.astype(str)),
-        hnp.arrays(np.float32, shape, elements=good.map(np.float32)).map(lambda a: a.tolist()).map(str),
+        hnp.arrays(np.float32, shape, elements=finite32(-1.0, 1.0)).map(lambda a: a.astype(str)),
+        hnp.arrays(np.float32, shape, elements=finite32(-1.0, 1.0)).map(lambda a: a.tolist()).map(str),
         st.just(None), st.just({"x": 0.5}), st.just([[0.1, 0.2], [0.3]]), st.just("0.5"),
     )  # fmt: skip
 

@@ -226,6 +226,24 @@ def run_plan(plan: list[Layer], batch: np.ndarray) -> np.ndarray:
     return h.numpy()
 
 
+# Bytes each agent's input starts on. A matrix product's rounding can depend on where its input lies:
+# measured on an AMD EPYC (torch 2.13 CPU), a (3, 14) batch that started 8 bytes off a 16-byte boundary
+# gave other last bits than the same numbers in an array of their own, which numpy aligns. Every row
+# of the step's input starts on a 64-byte boundary, as an allocation of its own would on any CPU.
+ALIGNMENT = 64
+
+
+def _aligned_rows(k: int, n: int, width: int) -> np.ndarray:
+    """A zeroed (k, n, width) float32 array whose k rows each start on an :data:`ALIGNMENT`-byte boundary
+    (rows padded to a whole number of boundaries; each row itself contiguous)."""
+    per = ALIGNMENT // 4  # float32s per boundary
+    row = n * width
+    stride = -(-row // per) * per
+    raw = np.zeros(k * stride + per, dtype=np.float32)
+    start = (-raw.ctypes.data % ALIGNMENT) // 4
+    return raw[start : start + k * stride].reshape(k, stride)[:, :row].reshape(k, n, width)
+
+
 class TeamActing:
     """Exploration actions of every agent for one joint step (what ``learn()`` steps the worlds with).
 
@@ -254,7 +272,7 @@ class TeamActing:
         the copy)."""
         cached = self._inputs.get(width)
         if cached is None or cached[2] != names:
-            array = np.zeros((len(names), self.n_envs, width), dtype=np.float32)
+            array = _aligned_rows(len(names), self.n_envs, width)
             tensor = th.from_numpy(array)
             cached = (array, [tensor[k] for k in range(len(names))], list(names), tensor)
             self._inputs[width] = cached
