@@ -26,13 +26,9 @@ ENV_IDS = ("CooperativeCollection-v0", "CooperativeNavigation-v0")
 
 
 # --------------------------------------------------------------------------- strategies
-def finite(low: float, high: float) -> st.SearchStrategy[float]:
-    return st.floats(low, high, allow_nan=False, allow_infinity=False)
-
-
-def finite32(low: float, high: float) -> st.SearchStrategy[float]:
-    """Finite floats a float32 array holds exactly (hypothesis refuses elements that float32 would round)."""
-    return st.floats(low, high, allow_nan=False, allow_infinity=False, width=32)
+def finite(low: float, high: float, width: int = 64) -> st.SearchStrategy[float]:
+    """Finite floats; ``width=32`` for a float32 array's elements (hypothesis refuses ones float32 would round)."""
+    return st.floats(low, high, allow_nan=False, allow_infinity=False, width=width)
 
 
 @st.composite
@@ -140,7 +136,7 @@ def test_valid_settings_step_to_finite_well_formed_output(kind: str, settings_: 
     obs, _ = env.reset(seed=seed)
     shape = (2,) if kind == "single" else (env.num_envs, 2)
     for _ in range(3):
-        actions = {a: data.draw(hnp.arrays(np.float32, shape, elements=finite32(-1.0, 1.0)))
+        actions = {a: data.draw(hnp.arrays(np.float32, shape, elements=finite(-1.0, 1.0, width=32)))
                    for a in env.possible_agents}  # fmt: skip
         if kind == "single" and not env.agents:
             obs, _ = env.reset()
@@ -185,8 +181,8 @@ def bad_action(shape: tuple[int, ...]) -> st.SearchStrategy[Any]:
         with_one(NON_FINITE),
         with_one(outside),
         hnp.arrays(hnp.scalar_dtypes().filter(lambda d: d.kind not in "iuf"), shape),
-        hnp.arrays(np.float32, shape, elements=finite32(-1.0, 1.0)).map(lambda a: a.astype(str)),
-        hnp.arrays(np.float32, shape, elements=finite32(-1.0, 1.0)).map(lambda a: a.tolist()).map(str),
+        hnp.arrays(np.float32, shape, elements=finite(-1.0, 1.0, width=32)).map(lambda a: a.astype(str)),
+        hnp.arrays(np.float32, shape, elements=finite(-1.0, 1.0, width=32)).map(lambda a: a.tolist()).map(str),
         st.just(None), st.just({"x": 0.5}), st.just([[0.1, 0.2], [0.3]]), st.just("0.5"),
     )  # fmt: skip
 

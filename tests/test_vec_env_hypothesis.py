@@ -49,13 +49,9 @@ def assert_one_line_naming(exc: BaseException, *names: str) -> None:
         assert name in message, (name, message)
 
 
-def finite(low: float, high: float) -> st.SearchStrategy[float]:
-    return st.floats(low, high, allow_nan=False, allow_infinity=False)
-
-
-def finite32(low: float, high: float) -> st.SearchStrategy[float]:
-    """Finite floats a float32 array holds exactly (hypothesis refuses elements that float32 would round)."""
-    return st.floats(low, high, allow_nan=False, allow_infinity=False, width=32)
+def finite(low: float, high: float, width: int = 64) -> st.SearchStrategy[float]:
+    """Finite floats; ``width=32`` for a float32 array's elements (hypothesis refuses ones float32 would round)."""
+    return st.floats(low, high, allow_nan=False, allow_infinity=False, width=width)
 
 
 def bad_action(shape: tuple[int, ...]) -> st.SearchStrategy[Any]:
@@ -69,12 +65,12 @@ def bad_action(shape: tuple[int, ...]) -> st.SearchStrategy[Any]:
         return arr
 
     return st.one_of(
-        hnp.arrays(np.float32, hnp.array_shapes(min_dims=0, max_dims=3, max_side=4), elements=finite32(-1.0, 1.0))
+        hnp.arrays(np.float32, hnp.array_shapes(min_dims=0, max_dims=3, max_side=4), elements=finite(-1.0, 1.0, width=32))
         .filter(lambda a: a.shape != shape),
         with_one(st.sampled_from([np.nan, np.inf])),
         with_one(st.floats(1.0 + 10 * _ACTION_TOLERANCE, 1e300)),
         hnp.arrays(hnp.scalar_dtypes().filter(lambda d: d.kind not in "iuf"), shape),
-        hnp.arrays(np.float32, shape, elements=finite32(-1.0, 1.0)).map(lambda a: a.astype(str)),
+        hnp.arrays(np.float32, shape, elements=finite(-1.0, 1.0, width=32)).map(lambda a: a.astype(str)),
         st.just(None), st.just("0.5"), st.just({"x": 0.5}), st.just([[0.1, 0.2], [0.3]]),
         st.just(np.full(shape, 10**400, dtype=object)),
     )  # fmt: skip
@@ -124,7 +120,7 @@ def test_an_action_within_the_tolerance_is_exactly_the_clipped_action(kind: str,
                                                                        excess: float) -> None:  # fmt: skip
     team, twin = team_of(kind), team_of(kind)
     shape = (team.num_envs, 2)
-    actions = {a: data.draw(hnp.arrays(np.float32, shape, elements=finite32(-1.0, 1.0)))
+    actions = {a: data.draw(hnp.arrays(np.float32, shape, elements=finite(-1.0, 1.0, width=32)))
                for a in team.agents}  # fmt: skip
     agent = data.draw(st.sampled_from(team.agents))
     index = data.draw(st.tuples(st.integers(0, shape[0] - 1), st.integers(0, 1)))
@@ -144,7 +140,7 @@ def test_normalized_actions_land_in_the_env_bounds(data: st.DataObject) -> None:
     team.reset(seed=0)
     agent = data.draw(st.sampled_from(team.agents))
     shape = (1, *team.action_space(agent).shape)
-    a = data.draw(hnp.arrays(np.float32, shape, elements=finite32(-1.0, 1.0)))
+    a = data.draw(hnp.arrays(np.float32, shape, elements=finite(-1.0, 1.0, width=32)))
     env_a = team.unscale_action(agent, a)
     box = team.env_action_spaces[agent]
     assert (env_a >= box.low).all() and (env_a <= box.high).all()
@@ -187,7 +183,7 @@ class _SpacesEnv(ParallelEnv):
 @given(
     space=st.one_of(
         st.integers(1, 4).map(spaces.Discrete),
-        hnp.arrays(np.float32, 2, elements=finite32(-5, 5)).map(lambda lo: spaces.Box(lo, lo.copy(), dtype=np.float32)),
+        hnp.arrays(np.float32, 2, elements=finite(-5, 5, width=32)).map(lambda lo: spaces.Box(lo, lo.copy(), dtype=np.float32)),
         st.sampled_from([(-np.inf, 1.0), (0.0, np.inf)]).map(lambda b: spaces.Box(b[0], b[1], (2,), np.float32)),
     )
 )
