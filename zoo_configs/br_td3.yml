@@ -57,7 +57,10 @@ default:
 # transitions summed over the worlds, i.e. one per joint step of 8 worlds, with 4 gradient steps:
 # half a gradient step per transition, 100 times the protocol's rate); only each algorithm's own
 # keys differ (exploration noise for deterministic actors, ent_coef for SAC-style ones, br_mode;
-# here also br_anchor and br_leader_gradient, the anchored best response the studies chose).
+# here also br_anchor: 100 and br_leader_gradient: false, the anchored best response without the
+# leader gradient: docs/algorithms.md, "Anchored best response"; docs/deviations.md, Eq. 18 and step
+# 6; chosen by the anchor studies, docs/results_studies.md. The paper's method, and the Python
+# default: br_anchor: 0, br_leader_gradient: true).
 # One greedy evaluation of 10 episodes on one world every `eval_every_episodes` episodes.
 
 # The easy preset of sb3_br/presets.py (EASY_WORLD, EASY_N_ENVS, EASY_LEARNER): two agents, a fixed
@@ -91,10 +94,7 @@ EasyCollection-v0:
   noise_std: 0.3
   # The column (br_td3-d / br_td3-n) sets br_mode; dyadic (Eq. 18) when trained by name.
   br_mode: dyadic
-  # The anchored best response without the leader gradient (docs/algorithms.md, "Anchored best
-  # response"; docs/deviations.md, Eq. 18 and step 6): the zoo's default in the cooperative settings
-  # of the benchmark, chosen by the anchor studies (docs/results_studies.md). The paper's method, and
-  # the Python default: br_anchor: 0, br_leader_gradient: true.
+  # The anchored best response the studies chose (see the benchmark settings' header above).
   br_anchor: 100
   br_leader_gradient: false
 
@@ -129,10 +129,7 @@ Collection3-v0:
   noise_std: 0.1
   # The column (br_td3-d / br_td3-n) sets br_mode; dyadic (Eq. 18) when trained by name.
   br_mode: dyadic
-  # The anchored best response without the leader gradient (docs/algorithms.md, "Anchored best
-  # response"; docs/deviations.md, Eq. 18 and step 6): the zoo's default in the cooperative settings
-  # of the benchmark, chosen by the anchor studies (docs/results_studies.md). The paper's method, and
-  # the Python default: br_anchor: 0, br_leader_gradient: true.
+  # The anchored best response the studies chose (see the benchmark settings' header above).
   br_anchor: 100
   br_leader_gradient: false
 
@@ -161,10 +158,7 @@ SimpleSpread-v3:
   noise_std: 0.1
   # The column (br_td3-d / br_td3-n) sets br_mode; dyadic (Eq. 18) when trained by name.
   br_mode: dyadic
-  # The anchored best response without the leader gradient (docs/algorithms.md, "Anchored best
-  # response"; docs/deviations.md, Eq. 18 and step 6): the zoo's default in the cooperative settings
-  # of the benchmark, chosen by the anchor studies (docs/results_studies.md). The paper's method, and
-  # the Python default: br_anchor: 0, br_leader_gradient: true.
+  # The anchored best response the studies chose (see the benchmark settings' header above).
   br_anchor: 100
   br_leader_gradient: false
 
@@ -268,10 +262,7 @@ VmasNavigation-v0: &vmas
   noise_type: normal
   noise_std: 0.1
   br_mode: dyadic
-  # The anchored best response without the leader gradient (docs/algorithms.md, "Anchored best
-  # response"; docs/deviations.md, Eq. 18 and step 6): the zoo's default in the cooperative settings
-  # of the benchmark, chosen by the anchor studies (docs/results_studies.md). The paper's method, and
-  # the Python default: br_anchor: 0, br_leader_gradient: true.
+  # The anchored best response the studies chose (see the benchmark settings' header above).
   br_anchor: 100
   br_leader_gradient: false
 
