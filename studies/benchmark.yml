@@ -13,8 +13,10 @@ report: benchmark
 seeds: [0, 1, 2, 3, 4, 5, 6, 7]
 budget: 1.0
 reference: br_td3-d
-# br_td3-d's and itd3's collection3 runs are the ablation's (the same cells): copied, not trained again.
-reuse: [../docs/results/ablation]
+# Cells another study already ran with the same settings are copied, not trained again: br_td3-d's and
+# itd3's collection3 runs are the ablation's; the anchor studies' paper-method rows (br_td3-d, br_sac-d)
+# and their references on easy, collection3 and spread are the benchmark's cells too.
+reuse: [../docs/results/ablation, ../docs/results/anchor, ../docs/results/anchor2]
 # Evaluation sized to rank algorithms (issue "studies that can tell two algorithms apart"): 50 greedy
 # episodes per evaluation point on 50 batched worlds, and the final model on 200 episodes of fresh worlds.
 eval_episodes: 50
