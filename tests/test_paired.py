@@ -262,10 +262,10 @@ def test_paired_with_names_another_variant(tmp_path: pathlib.Path) -> None:
 
 
 def test_the_report_pairs_each_variant_with_its_paired_with(tmp_path: pathlib.Path) -> None:
-    """The study's paired report (study.paired_report) hands paired_with on: b.anchor is compared with
+    """The study's paired report (study_report.paired_report) hands paired_with on: b.anchor is compared with
     b in its own section, not with the reference a; and the reference itself may not have one."""
     from sb3_br.zoo.reproduce import Record
-    from sb3_br.zoo.study import paired_report
+    from sb3_br.zoo.study_report import paired_report
 
     variants = [{"name": "a", "algo": "br_td3-d"}, {"name": "b", "algo": "br_sac-d"},
                 {"name": "b.anchor", "algo": "br_sac-d", "paired_with": "b", "hyperparams": {"br_anchor": 100}}]

@@ -336,7 +336,7 @@ def test_settings_flag_trains_only_the_named_settings(tmp_path: pathlib.Path, ca
 def test_a_table_study_finds_the_settings_without_a_success_flag(tmp_path: pathlib.Path):
     """A table study's paired report leaves success out where the world reports none (mpe2's spread):
     the settings are found from one step of each evaluation env, nothing written."""
-    from sb3_br.zoo.study import settings_without_success_flag
+    from sb3_br.zoo.study_report import settings_without_success_flag
 
     spread = {"name": "spread", "env": "SimpleSpread-v3", "env_kwargs": {"max_cycles": 5},
               "eval_env_kwargs": {"max_cycles": 5}}
