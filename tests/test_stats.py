@@ -149,6 +149,25 @@ def test_bootstrap_is_seeded_and_leaves_numpy_global_state_alone() -> None:
     assert alone["masac"] == first["masac"]
 
 
+def test_score_distribution_gives_rliables_profiles_and_bands_bit_for_bit() -> None:
+    """The performance profile's vectorized score distribution is rliable's own (``np.mean(scores > tau)``
+    per threshold), ties at a threshold included: the same profile and the same bootstrap bands."""
+    from rliable import library
+
+    rng = np.random.default_rng(0)
+    scores = {"a": rng.uniform(-0.2, 1.0, (8, 3)), "b": rng.choice([0.0, 0.5, 1.0], (8, 3))}
+    taus = np.unique([*np.linspace(-0.2, 1.0, 97), 0.0, 0.5])  # b's scores are thresholds too: ties
+    profiles, bands = {}, {}
+    for name, func in (("rliable", None), ("ours", stats.score_distribution)):
+        with stats._global_numpy_seed(0):
+            profiles[name], bands[name] = library.create_performance_profile(scores, taus, reps=REPS,
+                                                                            custom_profile_func=func)
+    for key in scores:
+        assert np.array_equal(profiles["ours"][key], profiles["rliable"][key])
+        assert np.array_equal(bands["ours"][key], bands["rliable"][key])
+    assert stats.score_distribution(np.array([[0.0, 0.5], [1.0, 0.5]]), np.array([0.5])).tolist() == [0.25]
+
+
 def test_event_totals_sum_over_seeds() -> None:
     summaries = [_summary("br_td3-n", "a", 0, d_ev=2, d_ex=10), _summary("br_td3-n", "a", 1, d_ev=5, d_ex=30),
                  _summary("br_td3-n", "b", 0, d_ev=1, d_ex=4), _summary("isac", "a", 0, d_ev=0, d_ex=7)]

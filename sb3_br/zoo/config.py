@@ -18,6 +18,7 @@ Any other key, or a value of the wrong type, is an error naming the key and wher
 from __future__ import annotations
 
 import copy
+import functools
 import importlib.resources
 import os
 import pathlib
@@ -183,12 +184,19 @@ def config_file_for(algo: str, conf_file: str | os.PathLike | None = None) -> pa
     return path / f"{algo}.yml" if path.is_dir() else path
 
 
+@functools.lru_cache(maxsize=32)
+def _parse_yaml(text: str) -> Any:
+    """``yaml.safe_load`` of a file's text, kept per text: a study validates every cell against the
+    same few zoo files, and parsing them again for each cell was a tenth of a report's time."""
+    return yaml.safe_load(text)
+
+
 def read_yaml(path: pathlib.Path | Traversable) -> dict[str, Any]:
     """A YAML file whose top level is a mapping; a one-line ``ZooError`` otherwise."""
     if not path.is_file():
         raise ZooError(f"config file {path} not found")
     try:
-        data = yaml.safe_load(path.read_text())
+        data = copy.deepcopy(_parse_yaml(path.read_text()))
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         at = f" (line {mark.line + 1})" if mark is not None else ""

@@ -272,6 +272,14 @@ def wall_table(summaries: Sequence[RunSummary]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def score_distribution(scores: np.ndarray, taus: np.ndarray) -> np.ndarray:
+    """The fraction of ``scores`` (runs x tasks) above each threshold of ``taus``: rliable's
+    ``score_distributions`` (``np.mean(scores > tau)`` per tau) in one comparison instead of a Python
+    call per threshold, which made the bootstrap of a profile most of a benchmark report's time."""
+    above = np.asarray(scores).reshape(-1, 1) > np.asarray(taus).reshape(1, -1)
+    return above.mean(axis=0)
+
+
 def performance_profile_figure(summaries: Sequence[RunSummary], random_returns: Mapping[str, float],
                                path: str | os.PathLike, reps: int = BOOTSTRAP_REPS,
                                seed: int = BOOTSTRAP_SEED, no_success: Collection[str] = ()) -> pathlib.Path:
@@ -298,7 +306,8 @@ def performance_profile_figure(summaries: Sequence[RunSummary], random_returns: 
         cis: dict[str, np.ndarray] = {}
         if scores:
             with _global_numpy_seed(seed):
-                profiles, cis = library.create_performance_profile(scores, taus, reps=reps)
+                profiles, cis = library.create_performance_profile(scores, taus, reps=reps,
+                                                                   custom_profile_func=score_distribution)
         for lb in scores:
             (line,) = ax.plot(taus, profiles[lb], label=_title(lb))
             ax.fill_between(taus, cis[lb][0], cis[lb][1], color=line.get_color(), alpha=0.2, linewidth=0)
