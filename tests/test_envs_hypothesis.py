@@ -17,6 +17,7 @@ import pytest
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
+from hypothesis_helpers import finite
 
 import envs
 from envs._common import ACTION_TOLERANCE
@@ -26,11 +27,6 @@ ENV_IDS = ("CooperativeCollection-v0", "CooperativeNavigation-v0")
 
 
 # --------------------------------------------------------------------------- strategies
-def finite(low: float, high: float, width: int = 64) -> st.SearchStrategy[float]:
-    """Finite floats; ``width=32`` for a float32 array's elements (hypothesis refuses ones float32 would round)."""
-    return st.floats(low, high, allow_nan=False, allow_infinity=False, width=width)
-
-
 @st.composite
 def world_settings(draw: st.DrawFn) -> dict[str, Any]:
     """Valid settings of a small world, anywhere in the accepted ranges (the extremes included)."""

@@ -18,6 +18,7 @@ from gymnasium import spaces
 from hypothesis import given
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
+from hypothesis_helpers import finite
 from pettingzoo import ParallelEnv
 
 import envs
@@ -47,11 +48,6 @@ def assert_one_line_naming(exc: BaseException, *names: str) -> None:
     assert "\n" not in message, message
     for name in names:
         assert name in message, (name, message)
-
-
-def finite(low: float, high: float, width: int = 64) -> st.SearchStrategy[float]:
-    """Finite floats; ``width=32`` for a float32 array's elements (hypothesis refuses ones float32 would round)."""
-    return st.floats(low, high, allow_nan=False, allow_infinity=False, width=width)
 
 
 def bad_action(shape: tuple[int, ...]) -> st.SearchStrategy[Any]:
