@@ -184,12 +184,15 @@ SimpleTag-v3:
 # ---------------------------------------------------------------------------------------------
 # VMAS scenarios (envs/vmas_env.py, docs/guides/vmas.md; extra [vmas]): 8 worlds stepped in one
 # torch call on the CPU, continuous actions within VMAS's own bounds (u_range), 100-step episodes
-# (max_cycles is VMAS's max_steps). The learner settings are Collection3-v0's, copied and not tuned
-# for VMAS: an `-optimize` search for MADDPG, whose settings every algorithm would then reuse as
-# the benchmark does, is still to be done. 8,000 timesteps (1,000 joint steps of 8 worlds, 80
-# episodes; br_td3 on 4-agent transport, the costliest, took 330 s of CPU for 10,000 on a busy
-# 2-core machine, so about 4.5 minutes), 4 evaluations of 10 episodes on 10 worlds at once (one
-# 100-step batch each). Success flags
+# (max_cycles is VMAS's max_steps). Learner settings chosen once by MADDPG's `-optimize` search on
+# VmasNavigation-v0 (12 trials, seed 0; journal docs/results/tuning/vmas_maddpg.log) and reused by
+# every algorithm, as the benchmark does: its trial 5 (reward 1.62), the best trial whose layers
+# ([64, 64]) keep a run near 5 minutes of one core. On the costliest entry, 4-agent transport (not a
+# benchmark entry), br_td3 took 233 s and br_sac 357 s (past the 5 minutes) for 8,000 timesteps.
+# The three trials ahead of trial 5, 4 (2.60, [256, 256]), 2 (2.30) and 10 (1.67, both [128, 128];
+# one seed each), have wider layers: trial 2's settings took br_td3 on transport to about 460 s. 8,000
+# timesteps (1,000 joint steps of 8 worlds, 80 episodes), 4 evaluations of 10 episodes on 10 worlds
+# at once (one 100-step batch each). Success flags
 # (envs.vmas_env.SUCCESS): navigation, every agent on its goal; transport, the package on its goal;
 # balance, the package on its goal and not on the ground; give_way, both agents on their goals.
 VmasNavigation-v0: &vmas
@@ -204,13 +207,13 @@ VmasNavigation-v0: &vmas
   eval_episodes: 10
   eval_worlds: 10
   learning_starts: 1000
-  batch_size: 128
+  batch_size: 1024
   buffer_size: 50000
   train_freq: 8
   gradient_steps: 4
   gamma: 0.95
-  tau: 0.01
-  learning_rate: 0.001
+  tau: 0.005
+  learning_rate: 0.0038196055175965075
   policy_kwargs: "dict(net_arch=[64, 64])"
   ent_coef: auto_0.2
 
