@@ -31,7 +31,8 @@ settings:
   - {name: spread, env: SimpleSpread-v3}
   # VMAS (envs/vmas_env.py, docs/guides/vmas.md): 3 agents to their goals; 3 agents carrying a package on a
   # line to its goal; 2 agents swapping sides through a one-agent passage (one must give way). Success:
-  # the adapter's flag from the scenario's state (docs/guides/vmas.md). Settings untuned (the benchmark's).
+  # the adapter's flag from the scenario's state (docs/guides/vmas.md). Learner settings: the zoo's VMAS
+  # entries, chosen once by MADDPG's -optimize search (docs/guides/vmas.md, "The zoo").
   - {name: vmas_navigation, env: VmasNavigation-v0}
   - {name: vmas_balance, env: VmasBalance-v0}
   - {name: vmas_give_way, env: VmasGiveWay-v0}
