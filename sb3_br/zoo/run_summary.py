@@ -21,13 +21,9 @@ from typing import Any
 
 import numpy as np
 
+from sb3_br.common.utils import atomic_write
 from sb3_br.zoo.plots import load_evaluations
 from sb3_br.zoo.utils import write_text
-
-try:  # atomic_write is moving from save_load to utils
-    from sb3_br.common.utils import atomic_write  # type: ignore[attr-defined]
-except ImportError:
-    from sb3_br.common.save_load import atomic_write
 
 # One greedy evaluation is a handful of episodes of one policy snapshot: its success rate and return
 # jump from one evaluation to the next, so a run without a final evaluation is scored by the mean of
