@@ -191,14 +191,10 @@ SimpleTag-v3:
 # VMAS scenarios (envs/vmas_env.py, docs/guides/vmas.md; extra [vmas]): 8 worlds stepped in one
 # torch call on the CPU, continuous actions within VMAS's own bounds (u_range), 100-step episodes
 # (max_cycles is VMAS's max_steps). Learner settings chosen once by MADDPG's `-optimize` search on
-# VmasNavigation-v0 (12 trials, seed 0; journal docs/results/tuning/vmas_maddpg.log) and reused by
-# every algorithm, as the benchmark does: its trial 5 (reward 1.62), the best trial whose layers
-# ([64, 64]) keep a run near 5 minutes of one core. On the costliest entry, 4-agent transport (not a
-# benchmark entry), br_td3 took 233 s and br_sac 357 s (past the 5 minutes) for 8,000 timesteps.
-# The three trials ahead of trial 5, 4 (2.60, [256, 256]), 2 (2.30) and 10 (1.67, both [128, 128];
-# one seed each), have wider layers: trial 2's settings took br_td3 on transport to about 460 s. 8,000
-# timesteps (1,000 joint steps of 8 worlds, 80 episodes), 4 evaluations of 10 episodes on 10 worlds
-# at once (one 100-step batch each). Success flags
+# VmasNavigation-v0 (its trial 5; journal docs/results/tuning/vmas_maddpg.log) and reused by every
+# algorithm, as the benchmark does; docs/guides/vmas.md ("The zoo") says why that trial and what a
+# run costs. 8,000 timesteps (1,000 joint steps of 8 worlds, 80 episodes), 4 evaluations of 10
+# episodes on 10 worlds at once (one 100-step batch each). Success flags
 # (envs.vmas_env.SUCCESS): navigation, every agent on its goal; transport, the package on its goal;
 # balance, the package on its goal and not on the ground; give_way, both agents on their goals.
 VmasNavigation-v0: &vmas
