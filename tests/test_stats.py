@@ -198,6 +198,12 @@ def test_normalized_return_maps_random_to_0_and_best_to_1() -> None:
         stats.normalization_bounds(summaries, {"a": -100.0})
     with pytest.raises(ValueError, match="setting 'b': no run beats the random team"):
         stats.normalization_bounds(summaries, {"a": -100.0, "b": 0.0})
+    # Skipped on request (a setting with its first runs only), and named when a matrix asks for it.
+    assert stats.normalization_bounds(summaries, {"a": -100.0, "b": 0.0}, skip_undefined=True) == {"a": (-100.0, -40.0)}
+    assert stats.undefined_normalization(summaries, {"a": -100.0, "b": 0.0}) == ["b"]
+    assert stats.score_matrix(summaries, "masac", "normalized_return", ["a"], {"a": -100.0, "b": 0.0}).tolist() == [[1.0]]
+    with pytest.raises(ValueError, match="setting 'b': no run beats the random team"):
+        stats.score_matrix(summaries, "masac", "normalized_return", ["a", "b"], {"a": -100.0, "b": 0.0})
 
 
 def _write_results(results: pathlib.Path, tmp_path: pathlib.Path) -> list[pathlib.Path]:
@@ -250,6 +256,27 @@ def test_benchmark_report_is_regenerated_identically_and_follows_the_summaries(t
     changed.to_json(paths[0])
     stats.write_benchmark_report(results, tmp_path / "out", reps=REPS)
     assert first["benchmark"].read_text() != text
+
+
+def test_benchmark_report_of_a_setting_no_run_beats_leaves_its_normalized_return_out(tmp_path: pathlib.Path) -> None:
+    """A setting whose runs are all below its random team (its first runs, say) has no normalized
+    return: the report still comes out, with '—' there, 'all: norm. return' over the other settings,
+    and a line that names the setting; success is reported as everywhere else."""
+    results = tmp_path / "results"
+    _write_results(results, tmp_path)
+    stats.write_random_baseline(results, "static", -10.0, n_episodes=20, seed=0)  # above every run's return
+    text = stats.write_benchmark_report(results, tmp_path / "out", reps=REPS)["benchmark"].read_text()
+    summaries = list(stats.load_summaries(results).values())
+    random_returns = stats.load_random_baselines(results)
+    assert stats.undefined_normalization(summaries, random_returns) == ["static"]
+    row = next(line for line in text.splitlines() if line.startswith("| MADDPG |"))
+    cells = [c.strip() for c in row.split("|")[2:-1]]
+    random_only = stats.aggregate(summaries, "normalized_return", random_returns, ["random"], REPS, labels=["maddpg"])
+    static_success = stats.aggregate(summaries, "success_rate", settings=["static"], reps=REPS, labels=["maddpg"])
+    assert cells[2] == stats.format_interval(random_only["maddpg"])  # random: norm. return
+    assert cells[3] == stats.format_interval(static_success["maddpg"]) and cells[4] == "—"  # static
+    assert cells[6] == cells[2]  # all: norm. return is over the random setting alone
+    assert "No run beats the random team yet in static" in text and "| static | -10.000 |" in text
 
 
 def test_curves_of_seeds_that_evaluate_at_other_timesteps_share_one_grid() -> None:

@@ -49,8 +49,7 @@ __all__ = [
     "FINAL_K", "Aggregate", "RunSummary", "aggregate", "benchmark_table", "collect_run", "event_totals",
     "learning_curves_figure", "load_random_baselines", "load_summaries", "normalization_bounds", "normalized_return",
     "performance_profile_figure", "random_team_return", "settings_without_success", "summary_from_evaluations",
-    "summary_path",
-    "write_benchmark_report", "write_random_baseline",
+    "summary_path", "undefined_normalization", "write_benchmark_report", "write_random_baseline",
 ]
 
 BOOTSTRAP_REPS = 2000
@@ -72,11 +71,15 @@ def _rliable() -> tuple[Any, Any]:
     return library, metrics
 
 
-def normalization_bounds(summaries: Sequence[RunSummary], random_returns: Mapping[str, float]) -> dict[str, tuple[float, float]]:
+def normalization_bounds(summaries: Sequence[RunSummary], random_returns: Mapping[str, float],
+                         skip_undefined: bool = False) -> dict[str, tuple[float, float]]:
     """Setting -> ``(R_random, R_max)`` of the normalized return.
 
     ``R_max`` is the best final team return of any run in the setting: its rewards are all negative
     (distances to the goals) and no optimum is known, so the best run observed stands for it.
+
+    :param skip_undefined: leave out a setting where no run beats the random team (its normalized
+        return is undefined, e.g. a setting with its first runs only) instead of raising
     """
     bounds = {}
     for setting in sorted({s.setting for s in summaries}):
@@ -85,10 +88,18 @@ def normalization_bounds(summaries: Sequence[RunSummary], random_returns: Mappin
         r_random = float(random_returns[setting])
         r_max = max(s.team_return for s in summaries if s.setting == setting)
         if not r_max > r_random:
+            if skip_undefined:
+                continue
             raise ValueError(f"setting {setting!r}: no run beats the random team ({r_max:g} <= {r_random:g}): "
                              "the normalized return is undefined")
         bounds[setting] = (r_random, r_max)
     return bounds
+
+
+def undefined_normalization(summaries: Sequence[RunSummary], random_returns: Mapping[str, float]) -> list[str]:
+    """The settings where no run beats the random team: their normalized return is undefined."""
+    defined = normalization_bounds(summaries, random_returns, skip_undefined=True)
+    return sorted({s.setting for s in summaries} - set(defined))
 
 
 def normalized_return(summary: RunSummary, bounds: Mapping[str, tuple[float, float]]) -> float:
@@ -121,7 +132,10 @@ def score_matrix(summaries: Sequence[RunSummary], label: str, metric: str, setti
     if metric == "normalized_return":
         if random_returns is None:
             raise ValueError("metric 'normalized_return' needs the random-team returns (random_returns)")
-        bounds = normalization_bounds(summaries, random_returns)
+        bounds = normalization_bounds(summaries, random_returns, skip_undefined=True)
+        for setting in settings:
+            if setting not in bounds:  # raises the ValueError that names the setting
+                normalization_bounds([s for s in summaries if s.setting == setting], random_returns)
     columns = []
     for setting in settings:
         runs = sorted((s for s in summaries if s.label == label and s.setting == setting), key=lambda s: s.seed)
@@ -221,10 +235,12 @@ def benchmark_table(summaries: Sequence[RunSummary], random_returns: Mapping[str
     for 'all', not the same number of runs in every setting).
 
     :param no_success: settings whose env reports no success: their success cells are '—' and
-        'all: success' is over the other settings
+        'all: success' is over the other settings. A setting where no run beats the random team has
+        no normalized return (:func:`undefined_normalization`): its cells are '—' the same way.
     """
     settings = sorted({s.setting for s in summaries})
     labels = ordered_labels(summaries)
+    unscored = {"success_rate": set(no_success), "normalized_return": set(undefined_normalization(summaries, random_returns))}
     header = ["algorithm", "runs"]
     for setting in [*settings, "all"]:
         header += [f"{setting}: success", f"{setting}: norm. return"]
@@ -236,7 +252,7 @@ def benchmark_table(summaries: Sequence[RunSummary], random_returns: Mapping[str
                 cells[label] += ["—", "—"]
                 continue
             for metric in ("success_rate", "normalized_return"):
-                scored = [st for st in subset if metric != "success_rate" or st not in no_success]
+                scored = [st for st in subset if st not in unscored[metric]]
                 if not scored:
                     cells[label].append("—")
                     continue
@@ -288,17 +304,19 @@ def performance_profile_figure(summaries: Sequence[RunSummary], random_returns: 
 
     Algorithms without the same number of runs in every setting are left out (no stratified bootstrap).
 
-    :param no_success: settings whose env reports no success, left out of the success profile
+    :param no_success: settings whose env reports no success, left out of the success profile (and
+        settings where no run beats the random team, out of the normalized-return profile)
     """
     import matplotlib.pyplot as plt
 
     library, _ = _rliable()
     settings = sorted({s.setting for s in summaries})
     labels = [lb for lb in ordered_labels(summaries) if _balanced(summaries, lb, settings)]
+    unscored = {"success_rate": set(no_success), "normalized_return": set(undefined_normalization(summaries, random_returns))}
     fig, axes = plt.subplots(1, 2, figsize=(12, 4.5), squeeze=False)
     for ax, metric, xlabel in zip(axes[0], ("success_rate", "normalized_return"),
                                   ("final greedy success rate", "normalized return")):
-        scored = [st for st in settings if metric != "success_rate" or st not in no_success]
+        scored = [st for st in settings if st not in unscored[metric]]
         scores = {lb: score_matrix(summaries, lb, metric, scored, random_returns) for lb in labels} if scored else {}
         low = min([0.0, *(float(x.min()) for x in scores.values())])
         taus = np.linspace(low, 1.0, 101)
@@ -317,8 +335,9 @@ def performance_profile_figure(summaries: Sequence[RunSummary], random_returns: 
         ax.grid(alpha=0.3)
         if scores:
             ax.legend(fontsize=8)
-        elif labels:  # every setting without a success flag
-            ax.text(0.5, 0.5, "no setting reports success", ha="center", va="center", transform=ax.transAxes)
+        elif labels:  # every setting without a success flag, or without a run above the random team
+            empty = "no setting reports success" if metric == "success_rate" else "no run beats the random team"
+            ax.text(0.5, 0.5, empty, ha="center", va="center", transform=ax.transAxes)
     fig.suptitle(f"Performance profiles over {len(settings)} setting(s) x seeds; bands: 95% stratified bootstrap "
                  f"({reps} reps)", fontsize=9)
     fig.tight_layout(rect=(0, 0, 1, 0.94))
@@ -385,7 +404,9 @@ def benchmark_report(runs: Mapping[pathlib.Path, RunSummary], random_returns: Ma
     summaries = list(runs.values())
     if not summaries:
         raise ValueError("no run summary to aggregate")
-    bounds = normalization_bounds(summaries, random_returns)
+    bounds = normalization_bounds(summaries, random_returns, skip_undefined=True)
+    undefined = undefined_normalization(summaries, random_returns)
+    n_settings = len({s.setting for s in summaries})
     final_ks = sorted({s.final_k for s in summaries})
     finals = sorted({s.final_episodes for s in summaries})
     if all(f > 0 for f in finals):
@@ -396,7 +417,7 @@ def benchmark_report(runs: Mapping[pathlib.Path, RunSummary], random_returns: Ma
     lines = [
         "# Benchmark",
         "",
-        f"{len(summaries)} runs: {len(ordered_labels(summaries))} algorithms x {len(bounds)} settings x seeds. "
+        f"{len(summaries)} runs: {len(ordered_labels(summaries))} algorithms x {n_settings} settings x seeds. "
         f"{scored} "
         "Each cell: interquartile mean (IQM, rliable) over runs x settings, [95% stratified-bootstrap percentile "
         f"interval, {reps} reps, seed {seed}]. '—': no run, or (for 'all') not the same number of runs in every "
@@ -412,7 +433,11 @@ def benchmark_report(runs: Mapping[pathlib.Path, RunSummary], random_returns: Ma
         "| setting | R_random | R_max |",
         "|---|---|---|",
         *(f"| {st} | {r_random:.3f} | {r_max:.3f} |" for st, (r_random, r_max) in bounds.items()),
+        *(f"| {st} | {random_returns[st]:.3f} | {max(s.team_return for s in summaries if s.setting == st):.3f} "
+          "(undefined) |" for st in undefined),
         "",
+        *([f"No run beats the random team yet in {', '.join(undefined)}: the normalized return is undefined there, "
+           "its cells are '—', and 'all: norm. return' is over the other settings.", ""] if undefined else []),
         "## Successful episodes (Table 1's d_ev / d_ex, summed over the seeds)",
         "",
         events_table(summaries, no_success),
