@@ -127,13 +127,34 @@ def test_paired_section_lists_every_variant_against_the_reference() -> None:
     runs = [_summary("ref", s, 0.1 + 0.01 * s) for s in range(6)]
     runs += [_summary("better", s, 0.3 + 0.01 * s, auc=None) for s in range(6)]
     runs += [_summary("same", s, 0.1 + 0.01 * s) for s in range(6)]
-    text = paired_section(runs, "ref", ["ref", "better", "same"], ["s"], reps=REPS)
+    runs += [_summary("noisy", s, 0.1 + 0.01 * s + 0.05 * (-1) ** s) for s in range(6)]
+    text = paired_section(runs, "ref", ["ref", "better", "same", "noisy"], ["s"], reps=REPS)
     rows = {line.split(" | ")[0].strip("| "): line for line in text.splitlines() if line.startswith("| ")}
     assert "+0.200 [+0.200, +0.200], 6/6 ahead" in rows["better"]
     assert rows["same"].count(NO_DIFFERENCE) == 4  # all four metrics
     assert "| — |" in rows["better"]  # no AUC in those records: no comparison, not a zero
     assert "ref" not in rows  # the reference is not compared with itself
-    assert "go undetected with these seeds" in text
+    # Differences without spread estimate no detectable difference; noisy's do.
+    assert rows["better"].endswith("| — |") and rows["same"].endswith("| — |")
+    noisy = float(rows["noisy"].rsplit("|", 2)[1])
+    assert noisy == pytest.approx(detectable_difference([0.05 * (-1) ** s for s in range(6)]), abs=1e-3)
+    assert f"smaller than about {noisy:.3g}" in text
+
+
+def test_a_world_no_run_solves_states_its_detectable_difference_in_the_return() -> None:
+    """Every run at 0 final success (VMAS balance's first runs): success separates nothing, so the
+    detectable difference is the final return's, and the report says why."""
+    rng = np.random.default_rng(4)
+    runs = [_summary("ref", s, 0.0, ret=-10.0 + float(rng.normal())) for s in range(6)]
+    runs += [_summary("other", s, 0.0, ret=-9.0 + float(rng.normal())) for s in range(6)]
+    text = paired_section(runs, "ref", ["ref", "other"], ["s"], reps=REPS)
+    row = next(line for line in text.splitlines() if line.startswith("| other |"))
+    returns = [r.team_return for r in runs if r.label == "other"]
+    diffs = np.subtract(returns, [r.team_return for r in runs if r.label == "ref"])
+    assert float(row.rsplit("|", 2)[1]) == pytest.approx(detectable_difference(diffs), abs=0.005)
+    assert "No run in s succeeded in its final evaluation" in text
+    assert "differences in final return smaller than about" in text
+    assert math.isnan(detectable_difference([0.0] * 6)) and math.isnan(detectable_difference([0.2] * 6))
 
 
 def test_a_variant_paired_with_its_own_reference_gets_its_own_section() -> None:

@@ -80,10 +80,13 @@ def _signed(x: float, digits: int) -> str:
 def detectable_difference(differences: Sequence[float], confidence: float = CONFIDENCE, power: float = POWER) -> float:
     """The minimal detectable difference of a paired comparison: ``(t_{1-α/2} + t_{power}) · s / √n``
     with ``s`` the standard deviation of the ``n`` per-seed differences and ``n - 1`` degrees of
-    freedom (the paired t test's power formula); ``nan`` for fewer than two seeds."""
+    freedom (the paired t test's power formula); ``nan`` for fewer than two seeds, or for differences
+    without spread (e.g. every run of a world that none solves at 0 success): ``s = 0`` estimates
+    nothing, and 0 would read as "any difference is detected"."""
     d = np.asarray(differences, dtype=np.float64)
     n = len(d)
-    if n < 2:
+    # "Without spread" up to float rounding: 0.3 - 0.1 is not the same double on every seed.
+    if n < 2 or not d.std(ddof=1) > 1e-9 * max(1.0, float(np.abs(d).max())):
         return math.nan
     alpha = 1.0 - confidence
     t_sum = scipy_stats.t.ppf(1.0 - alpha / 2.0, n - 1) + scipy_stats.t.ppf(power, n - 1)
@@ -193,6 +196,11 @@ def _paired_settings(runs: Sequence[RunSummary], reference: str, variants: Seque
             lines += [f"No recorded run of {titles.get(reference, reference)} in {setting} yet.", ""]
             continue
         names = [m for m in metrics if not (setting in no_success and "success" in m)]
+        # Where no run succeeded in its final evaluation, success cannot separate anything: the
+        # detectable difference is stated in the first other metric (the return), as for a world
+        # without a success flag.
+        none_succeeded = "final success" in names and not any(s.success_rate for s in mine)
+        headline = next(m for m in names if not (none_succeeded and "success" in m))
         lines += ["| variant | " + " | ".join(names) + " | detectable |", "|---|" + "---|" * (len(names) + 1)]
         detectables = []
         for variant in variants:
@@ -204,14 +212,15 @@ def _paired_settings(runs: Sequence[RunSummary], reference: str, variants: Seque
                 metric, digits = metrics[name]
                 diff = paired_difference(by_seed(var_runs, metric), by_seed(ref_runs, metric), reps, seed)
                 cells.append("—" if diff is None else diff.text(digits))
-                headline = "final success" if "final success" in names else names[0]
                 if name == headline and diff is not None and math.isfinite(diff.detectable):
                     detect = f"{diff.detectable:.{digits}f}"
                     detectables.append(diff.detectable)
             lines.append(f"| {titles.get(variant, variant)} | " + " | ".join(cells) + f" | {detect} |")
+        if none_succeeded:
+            lines += ["", f"No run in {setting} succeeded in its final evaluation: final success cannot tell the "
+                          f"variants apart there, and the detectable difference is stated in {headline}."]
         if detectables:
-            unit = "final success" if "final success" in names else names[0]
-            lines += ["", f"In {setting}, differences in {unit} smaller than about {np.median(detectables):.3g} "
+            lines += ["", f"In {setting}, differences in {headline} smaller than about {np.median(detectables):.3g} "
                           "(the median detectable difference of the rows) go undetected with these seeds."]
         lines.append("")
     return lines
