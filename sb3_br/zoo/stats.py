@@ -102,6 +102,12 @@ def undefined_normalization(summaries: Sequence[RunSummary], random_returns: Map
     return sorted({s.setting for s in summaries} - set(defined))
 
 
+def _unscored_settings(summaries: Sequence[RunSummary], random_returns: Mapping[str, float],
+                       no_success: Collection[str]) -> dict[str, set[str]]:
+    """Metric -> the settings it cannot score: no success flag, or no run above the random team."""
+    return {"success_rate": set(no_success), "normalized_return": set(undefined_normalization(summaries, random_returns))}
+
+
 def normalized_return(summary: RunSummary, bounds: Mapping[str, tuple[float, float]]) -> float:
     """``(R - R_random) / (R_max - R_random)``: 0 for the random team, 1 for the setting's best run."""
     r_random, r_max = bounds[summary.setting]
@@ -240,7 +246,7 @@ def benchmark_table(summaries: Sequence[RunSummary], random_returns: Mapping[str
     """
     settings = sorted({s.setting for s in summaries})
     labels = ordered_labels(summaries)
-    unscored = {"success_rate": set(no_success), "normalized_return": set(undefined_normalization(summaries, random_returns))}
+    unscored = _unscored_settings(summaries, random_returns, no_success)
     header = ["algorithm", "runs"]
     for setting in [*settings, "all"]:
         header += [f"{setting}: success", f"{setting}: norm. return"]
@@ -312,7 +318,7 @@ def performance_profile_figure(summaries: Sequence[RunSummary], random_returns: 
     library, _ = _rliable()
     settings = sorted({s.setting for s in summaries})
     labels = [lb for lb in ordered_labels(summaries) if _balanced(summaries, lb, settings)]
-    unscored = {"success_rate": set(no_success), "normalized_return": set(undefined_normalization(summaries, random_returns))}
+    unscored = _unscored_settings(summaries, random_returns, no_success)
     fig, axes = plt.subplots(1, 2, figsize=(12, 4.5), squeeze=False)
     for ax, metric, xlabel in zip(axes[0], ("success_rate", "normalized_return"),
                                   ("final greedy success rate", "normalized return")):
@@ -405,8 +411,8 @@ def benchmark_report(runs: Mapping[pathlib.Path, RunSummary], random_returns: Ma
     if not summaries:
         raise ValueError("no run summary to aggregate")
     bounds = normalization_bounds(summaries, random_returns, skip_undefined=True)
-    undefined = undefined_normalization(summaries, random_returns)
-    n_settings = len({s.setting for s in summaries})
+    settings = {s.setting for s in summaries}
+    undefined = sorted(settings - bounds.keys())  # what undefined_normalization gives, from these bounds
     final_ks = sorted({s.final_k for s in summaries})
     finals = sorted({s.final_episodes for s in summaries})
     if all(f > 0 for f in finals):
@@ -417,7 +423,7 @@ def benchmark_report(runs: Mapping[pathlib.Path, RunSummary], random_returns: Ma
     lines = [
         "# Benchmark",
         "",
-        f"{len(summaries)} runs: {len(ordered_labels(summaries))} algorithms x {n_settings} settings x seeds. "
+        f"{len(summaries)} runs: {len(ordered_labels(summaries))} algorithms x {len(settings)} settings x seeds. "
         f"{scored} "
         "Each cell: interquartile mean (IQM, rliable) over runs x settings, [95% stratified-bootstrap percentile "
         f"interval, {reps} reps, seed {seed}]. '—': no run, or (for 'all') not the same number of runs in every "
