@@ -45,10 +45,10 @@ def _vmas_name(env_id: Any) -> str | None:
 
 def make(env_id: str, **kwargs: Any) -> Any:
     """The PettingZoo parallel env of ``env_id`` (one of :data:`ENV_IDS`, or ``"vmas:SCENARIO"``: one
-    VMAS world, :class:`envs.vmas_env.VmasParallelEnv`) built with ``kwargs``."""
+    VMAS world, :class:`envs.vmas_parallel.VmasParallelEnv`) built with ``kwargs``."""
     scenario = _vmas_name(env_id)
     if scenario is not None:
-        from envs.vmas_env import VmasParallelEnv
+        from envs.vmas_parallel import VmasParallelEnv
 
         return VmasParallelEnv(scenario, **kwargs)
     return _module(env_id).parallel_env(**kwargs)

@@ -19,7 +19,8 @@ from extras import need
 from vmas_scenarios import TwoPushers
 
 import envs
-from envs.vmas_env import SUCCESS, VmasParallelEnv, VmasVecEnv
+from envs.vmas_env import SUCCESS, VmasVecEnv
+from envs.vmas_parallel import VmasParallelEnv
 from sb3_br.common.vec_env import MultiAgentVecEnv
 
 
