@@ -28,7 +28,7 @@ from sb3_br.zoo.run_summary import (
 from sb3_br.zoo.utils import ZooError
 
 if TYPE_CHECKING:  # the study module imports this one
-    from sb3_br.zoo.study import Study
+    from sb3_br.zoo.study_file import Study
 
 RANDOM_EPISODES = 100
 
