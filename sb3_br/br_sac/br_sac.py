@@ -11,7 +11,8 @@ from stable_baselines3.common.type_aliases import ReplayBufferSamples
 from torch.nn import functional as F
 
 from sb3_br.br_sac.policies import BRSACPolicy
-from sb3_br.common.br.learner import BRLearnerMixin, BRTargets, BRTeam, Rows
+from sb3_br.common.br.learner import BRLearnerMixin, BRTargets, Rows
+from sb3_br.common.br.team import BRTeam
 from sb3_br.common.updates import LossLog, parameters, polyak_update_all, target_pairs
 
 
