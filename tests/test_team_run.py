@@ -299,8 +299,8 @@ def test_per_agent_overrides_and_bad_arguments():
 def test_two_agents_dyadic_and_nature_are_the_same_learner(team_cls):
     """With one other agent, the dyadic best response (one per other agent) and the game against
     nature (one for all others) model the same single agent: same seed, same parameters. The
-    benchmark's easy setting (2 agents) records identical br-TD3-d/-n and br-SAC-d/-n runs for it;
-    with three agents the forms differ."""
+    benchmark's 2-agent settings (easy, VMAS give_way) record identical br-TD3-d/-n and br-SAC-d/-n
+    runs for it; with three agents the forms differ."""
     noise = {"action_noise": NormalActionNoise(np.zeros(2), 0.1 * np.ones(2))} if team_cls is BRTD3 else {}
     for n_agents, same in ((2, True), (3, False)):
         runs = []
@@ -312,22 +312,3 @@ def test_two_agents_dyadic_and_nature_are_the_same_learner(team_cls):
             assert_same_parameters(*runs)
         else:
             assert runs[0].keys() != runs[1].keys() or any(not th.equal(runs[0][k], runs[1][k]) for k in runs[0])
-
-
-@pytest.mark.parametrize("team_cls", BR_TEAMS)
-def test_nature_is_dyadic_with_two_agents(team_cls):
-    """With one other agent, Eq. 17's one network for a_-i is Eq. 18's one network for a_j: the
-    same run, parameter for parameter (the benchmark's 2-agent give_way rows repeat each other).
-    With two others the forms differ, so the comparison can fail."""
-    for n_agents, same in ((2, True), (3, False)):
-        runs = []
-        for br_mode in ("dyadic", "nature"):
-            model = team_cls("MlpPolicy", make_env("single", n_agents=n_agents), br_mode=br_mode, seed=5, **TINY)
-            model.learn(100)
-            runs.append(parameters_of(model, "agent_0"))
-        actor = [k for k in runs[0] if k.startswith("actor.")]
-        assert actor and set(actor) <= set(runs[1])
-        equal = all(np.array_equal(runs[0][k].numpy(), runs[1][k].numpy()) for k in actor)
-        assert equal is same, f"{n_agents} agents: actors {'differ' if same else 'agree'}"
-        if same:
-            assert_same_parameters(runs[0], runs[1])
