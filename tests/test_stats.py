@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from sb3_br.zoo import stats
+from sb3_br.zoo.scores import global_numpy_seed, score_distribution
 from sb3_br.zoo.stats import RunSummary
 
 REPS = 200  # bootstrap replications: enough for the checks below, fast
@@ -158,14 +159,14 @@ def test_score_distribution_gives_rliables_profiles_and_bands_bit_for_bit() -> N
     scores = {"a": rng.uniform(-0.2, 1.0, (8, 3)), "b": rng.choice([0.0, 0.5, 1.0], (8, 3))}
     taus = np.unique([*np.linspace(-0.2, 1.0, 97), 0.0, 0.5])  # b's scores are thresholds too: ties
     profiles, bands = {}, {}
-    for name, func in (("rliable", None), ("ours", stats.score_distribution)):
-        with stats._global_numpy_seed(0):
+    for name, func in (("rliable", None), ("ours", score_distribution)):
+        with global_numpy_seed(0):
             profiles[name], bands[name] = library.create_performance_profile(scores, taus, reps=REPS,
                                                                             custom_profile_func=func)
     for key in scores:
         assert np.array_equal(profiles["ours"][key], profiles["rliable"][key])
         assert np.array_equal(bands["ours"][key], bands["rliable"][key])
-    assert stats.score_distribution(np.array([[0.0, 0.5], [1.0, 0.5]]), np.array([0.5])).tolist() == [0.25]
+    assert score_distribution(np.array([[0.0, 0.5], [1.0, 0.5]]), np.array([0.5])).tolist() == [0.25]
 
 
 def test_event_totals_sum_over_seeds() -> None:
