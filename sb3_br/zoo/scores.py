@@ -67,7 +67,7 @@ def undefined_normalization(summaries: Sequence[RunSummary], random_returns: Map
 
 
 def unscored_settings(summaries: Sequence[RunSummary], random_returns: Mapping[str, float],
-                       no_success: Collection[str]) -> dict[str, set[str]]:
+                      no_success: Collection[str]) -> dict[str, set[str]]:
     """Metric -> the settings it cannot score: no success flag, or no run above the random team."""
     return {"success_rate": set(no_success), "normalized_return": set(undefined_normalization(summaries, random_returns))}
 
@@ -120,6 +120,7 @@ def score_matrix(summaries: Sequence[RunSummary], label: str, metric: str, setti
 
 @contextlib.contextmanager
 def global_numpy_seed(seed: int) -> Iterator[None]:
+    """Run the block with numpy's global generator seeded by ``seed``, then restore its state."""
     # rliable 1.2's StratifiedBootstrap.update_indices draws from np.random.choice (numpy's global
     # generator) and never uses the random_state it is given: seed the global one and put it back.
     state = np.random.get_state()
