@@ -4,6 +4,11 @@ PY ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
+# Bytecode is written on first import even where the shell sets PYTHONDONTWRITEBYTECODE (this machine
+# does): the install writes none (--no-compile below), so without this every Python process of the tests
+# compiled torch, SB3 and the project from source again, about 9 s of a 13 s import (measured with 2 runs
+# beside it; 4 s once the bytecode is there), and the tests start dozens of processes.
+unexport PYTHONDONTWRITEBYTECODE
 
 .PHONY: demo test test-slow docs lint bench clean
 

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from sb3_br.zoo import stats
-from sb3_br.zoo.scores import global_numpy_seed, score_distribution
+from sb3_br.zoo.scores import global_numpy_seed, iqm_and_mean, score_distribution
 from sb3_br.zoo.stats import RunSummary
 
 REPS = 200  # bootstrap replications: enough for the checks below, fast
@@ -167,6 +167,25 @@ def test_score_distribution_gives_rliables_profiles_and_bands_bit_for_bit() -> N
         assert np.array_equal(profiles["ours"][key], profiles["rliable"][key])
         assert np.array_equal(bands["ours"][key], bands["rliable"][key])
     assert score_distribution(np.array([[0.0, 0.5], [1.0, 0.5]]), np.array([0.5])).tolist() == [0.25]
+
+
+def test_iqm_and_mean_are_rliables_bit_for_bit() -> None:
+    """The bootstrap's statistic gives rliable's ``aggregate_iqm`` and ``aggregate_mean`` to the last bit,
+    on matrices of every shape a benchmark has (1-12 seeds x 1-6 settings), ties and rounded scores
+    included: the report does not change with the faster statistic."""
+    from rliable import metrics
+
+    rng = np.random.default_rng(1)
+    for i in range(600):
+        shape = (int(rng.integers(1, 13)), int(rng.integers(1, 7)))
+        x = rng.normal(0.0, float(rng.choice([1e-3, 1.0, 100.0])), shape)
+        if i % 3 == 0:
+            x = np.round(x, 2)
+        if i % 5 == 0:
+            x = rng.integers(0, 3, shape) / int(rng.integers(1, 200))  # success rates: many ties
+        expected = np.array([metrics.aggregate_iqm(x), metrics.aggregate_mean(x)])
+        assert np.array_equal(iqm_and_mean(x), expected), x
+    assert iqm_and_mean(np.array([[1.0], [2.0], [3.0], [100.0]]))[0] == 2.5
 
 
 def test_event_totals_sum_over_seeds() -> None:

@@ -145,6 +145,25 @@ class Aggregate:
     n_tasks: int
 
 
+def interquartile_mean(scores: np.ndarray) -> float:
+    """rliable's ``aggregate_iqm`` (scipy's ``trim_mean(scores, 0.25, axis=None)``), bit for bit: the same
+    partition of the flattened scores and the mean of its middle half. scipy's array-API and NaN-policy
+    wrapper cost about 1.5 ms a call, and the bootstrap calls it ``reps`` times per row and metric: that
+    wrapper was most of a benchmark report's time (137 s of CI for one report)."""
+    a = np.ravel(np.asarray(scores, dtype=np.float64))
+    if a.size == 0:
+        return float("nan")
+    low = int(0.25 * a.size)
+    high = a.size - low
+    return np.mean(np.partition(a, (low, high - 1))[low:high])
+
+
+def iqm_and_mean(scores: np.ndarray) -> np.ndarray:
+    """``[IQM, mean of per-task means]`` of a (runs x tasks) matrix: rliable's ``aggregate_iqm`` and
+    ``aggregate_mean``, what one bootstrap replication of :func:`aggregate` computes."""
+    return np.array([interquartile_mean(scores), np.mean(np.mean(scores, axis=0))])
+
+
 def aggregate(summaries: Sequence[RunSummary], metric: str, random_returns: Mapping[str, float] | None = None,
               settings: Sequence[str] | None = None, reps: int = BOOTSTRAP_REPS, seed: int = BOOTSTRAP_SEED,
               confidence: float = CONFIDENCE, labels: Sequence[str] | None = None) -> dict[str, Aggregate]:
@@ -159,16 +178,13 @@ def aggregate(summaries: Sequence[RunSummary], metric: str, random_returns: Mapp
     :param reps: bootstrap replications
     :param labels: the algorithms to aggregate; default: all (the normalization always uses every run)
     """
-    library, metrics = rliable_modules()
+    library, _ = rliable_modules()
     if reps < 1:
         raise ValueError(f"reps must be at least 1, got {reps}")
     settings = sorted({s.setting for s in summaries}) if settings is None else list(settings)
     out = {}
     for label in ordered_labels(summaries) if labels is None else labels:
         scores = score_matrix(summaries, label, metric, settings, random_returns)
-
-        def iqm_and_mean(x: np.ndarray) -> np.ndarray:
-            return np.array([metrics.aggregate_iqm(x), metrics.aggregate_mean(x)])
 
         with global_numpy_seed(seed):
             points, intervals = library.get_interval_estimates(
