@@ -19,6 +19,7 @@ from sb3_br.zoo.paired import (
     NO_DIFFERENCE,
     TOO_FEW,
     detectable_difference,
+    expanded_tail,
     paired_difference,
     paired_section,
 )
@@ -48,6 +49,28 @@ def test_a_known_paired_difference_is_covered_and_ranked() -> None:
     assert NO_DIFFERENCE not in diff.text()
     # Unpaired, the same numbers are indistinguishable: Welch's test cannot tell them apart.
     assert scipy_stats.ttest_ind(list(variant.values()), list(reference.values()), equal_var=False).pvalue > 0.3
+
+
+def test_the_interval_holds_its_95_percent_with_8_seeds() -> None:
+    """With no true difference, 8 seeds of normal differences: the interval excludes 0 (a false ranking)
+    on about 5% of 400 seeded sets, where the plain percentile interval (tails at 2.5%) does on about
+    twice that; with a true difference of one standard deviation it covers it about 95% of the time."""
+    rng = np.random.default_rng(2)
+    false, plain_false, covered = 0, 0, 0
+    zeros = {s: 0.0 for s in range(8)}
+    for trial in range(400):
+        d = rng.normal(0.0, 1.0, 8)
+        diff = paired_difference(dict(enumerate(d)), zeros, reps=1000, seed=trial)
+        false += diff.measurable
+        means = d[np.random.default_rng(trial).integers(0, 8, (1000, 8))].mean(axis=1)
+        low, high = np.percentile(means, [2.5, 97.5])
+        plain_false += not low <= 0.0 <= high
+        shifted = paired_difference(dict(enumerate(d + 1.0)), zeros, reps=1000, seed=trial)
+        covered += shifted.low <= 1.0 <= shifted.high
+    assert 0.02 <= false / 400 <= 0.08, false / 400
+    assert plain_false / 400 >= 0.08, plain_false / 400
+    assert 0.92 <= covered / 400 <= 0.98, covered / 400
+    assert expanded_tail(8) < 0.025 and expanded_tail(1000) == pytest.approx(0.025, abs=5e-4)
 
 
 def test_no_difference_is_printed_as_none() -> None:

@@ -3,7 +3,8 @@
 Every variant of a study runs the same seeds, and a seed gives every variant the same training and
 evaluation worlds, so the honest question is not "is variant A's mean above variant B's" but "by
 how much does A beat B on the same seeds". :func:`paired_difference` answers it for one metric:
-the mean of the per-seed differences, a 95% percentile interval from a seeded bootstrap over seeds,
+the mean of the per-seed differences, a 95% interval from a seeded bootstrap over seeds (the
+expanded percentile interval: :func:`expanded_tail`),
 how many seeds the variant is ahead on, and the smallest difference the seeds could have detected
 (:func:`detectable_difference`, from the observed spread of the differences). A difference whose
 interval contains 0 is printed as "no measurable difference", never as a ranking.
@@ -93,13 +94,30 @@ def detectable_difference(differences: Sequence[float], confidence: float = CONF
     return float(t_sum * d.std(ddof=1) / math.sqrt(n))
 
 
+def expanded_tail(n: int, confidence: float = CONFIDENCE) -> float:
+    """The tail probability the bootstrap's percentiles are read at for ``n`` seeds: Hesterberg's
+    expanded percentile interval, ``Φ(−√(n/(n−1)) · t_{1−α/2, n−1})`` instead of ``α/2``.
+
+    The plain percentile interval of a mean is about ``mean ± z · s·√((n−1)/n) / √n``: too narrow for a
+    few seeds. Simulated with no true difference, its 95% interval excluded 0 on 10.8% of 2,000 sets of 8
+    normal differences (12% for t(3) ones, 17% at 5 seeds); read at the expanded tails, 5.5% (6.5%, 8%).
+    Measured in this project too: br-TD3-n against br-TD3-d's copied records on the easy preset (2
+    agents: the same method, runs of two machines) was "measurable" at the plain interval.
+    (T. Hesterberg, "What teachers should know about the bootstrap", The American Statistician 69(4), 2015.)
+    """
+    alpha = 1.0 - confidence
+    if n < 2:
+        return alpha / 2.0
+    return float(scipy_stats.norm.cdf(-math.sqrt(n / (n - 1)) * scipy_stats.t.ppf(1.0 - alpha / 2.0, n - 1)))
+
+
 def paired_difference(variant: Mapping[int, float], reference: Mapping[int, float], reps: int = PAIRED_REPS,
                       seed: int = PAIRED_SEED, confidence: float = CONFIDENCE) -> PairedDifference | None:
     """``variant - reference`` over the seeds both have (seed -> value); ``None`` when they share none.
 
-    The interval is the percentile interval of the mean difference over ``reps`` resamplings of the
-    seeds with replacement (seeded: the same records give the same interval). With one shared
-    seed the interval is that seed's difference itself.
+    The interval is the expanded percentile interval (:func:`expanded_tail`) of the mean difference over
+    ``reps`` resamplings of the seeds with replacement (seeded: the same records give the same interval).
+    With one shared seed the interval is that seed's difference itself.
     """
     if reps < 1:
         raise ValueError(f"reps must be at least 1, got {reps}")
@@ -112,7 +130,7 @@ def paired_difference(variant: Mapping[int, float], reference: Mapping[int, floa
     else:
         rng = np.random.default_rng(seed)
         means = d[rng.integers(0, len(d), size=(reps, len(d)))].mean(axis=1)
-        tail = 100.0 * (1.0 - confidence) / 2.0
+        tail = 100.0 * expanded_tail(len(d), confidence)
         low, high = (float(x) for x in np.percentile(means, [tail, 100.0 - tail]))
         # Identical runs give d == 0 exactly; keep the interval exactly [0, 0] rather than float dust.
         low, high = min(low, float(d.mean())), max(high, float(d.mean()))
@@ -162,8 +180,8 @@ def paired_section(runs: Sequence[RunSummary], reference: str, variants: Sequenc
         f"## Paired with {titles.get(reference, reference)}",
         "",
         f"Each cell: the variant minus {titles.get(reference, reference)} on the same seeds (same training and "
-        f"evaluation worlds): mean difference [{CONFIDENCE:.0%} paired-bootstrap interval over seeds, {reps} reps, "
-        f"seed {seed}], and the seeds where the variant is ahead. '{NO_DIFFERENCE}': the interval contains 0, so "
+        f"evaluation worlds): mean difference [{CONFIDENCE:.0%} paired-bootstrap interval over seeds (expanded "
+        f"percentile, for few seeds), {reps} reps, seed {seed}], and the seeds where the variant is ahead. '{NO_DIFFERENCE}': the interval contains 0, so "
         f"the two are not ranked; '{TOO_FEW}': fewer than {MIN_RANK_SEEDS} shared seeds, too few for the "
         f"interval to mean what it says (with no difference at all, n seeds all agree in sign with "
         f"probability 2^(1-n)). Final numbers: {final}; AUC: the area under the curve over every evaluation "
