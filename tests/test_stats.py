@@ -75,6 +75,11 @@ def test_summary_from_evaluations_averages_the_last_k(tmp_path: pathlib.Path) ->
     npz = loaded.evaluations_path(path)
     assert npz is not None and npz.read_bytes() == (run / "evaluations.npz").read_bytes()
     assert json.loads(path.read_text())["agent_returns"] == {"agent_0": -40.0, "agent_1": -80.0}
+    # Where the numbers were made: a seeded run repeats on one machine, not across CPUs.
+    import torch
+
+    where = json.loads(path.read_text())["machine"]
+    assert where["torch"] == torch.__version__ and where["numpy"] == np.__version__ and where["cpu"]
 
 
 def test_bad_summaries_are_refused(tmp_path: pathlib.Path) -> None:

@@ -16,6 +16,7 @@ import dataclasses
 import json
 import os
 import pathlib
+import platform
 from collections.abc import Iterable, Mapping
 from typing import Any
 
@@ -253,6 +254,26 @@ def summary_from_evaluations(
     )
 
 
+def machine() -> dict[str, str]:
+    """Where a run ran: the CPU model and the versions its numbers depend on, stored in each record.
+
+    A seeded run repeats bit for bit on one machine, not across CPUs: br-TD3's runs on the easy preset
+    part at the second evaluation point between two machines (docs/results_studies.md, the benchmark),
+    so a record copied into another study (``reuse``) says where its numbers were made.
+    """
+    import torch
+
+    cpu = platform.processor() or platform.machine()
+    try:
+        for line in pathlib.Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:  # not Linux: platform's answer stands
+        pass
+    return {"cpu": cpu, "numpy": np.__version__, "python": platform.python_version(), "torch": torch.__version__}
+
+
 def collect_run(run_folder: str | os.PathLike, results: str | os.PathLike, setting: str,
                 label: str | None = None, seed: int | None = None, final_k: int = FINAL_K,
                 settings: Mapping[str, Any] | None = None) -> pathlib.Path:
@@ -260,7 +281,7 @@ def collect_run(run_folder: str | os.PathLike, results: str | os.PathLike, setti
 
     Reads ``done.json`` (label, seed, final d_ev / d_ex, timesteps, wall time) and ``evaluations.npz``,
     copies the npz beside the summary (the learning curves need it) and writes the summary last, so
-    that an existing summary always has its npz.
+    that an existing summary always has its npz. The summary keeps this :func:`machine` under ``machine``.
 
     :param label: algorithm label; default: the one ``done.json`` records
     :param seed: default: the one ``done.json`` records
@@ -287,7 +308,10 @@ def collect_run(run_folder: str | os.PathLike, results: str | os.PathLike, setti
         evaluations_file=npz_name)
     if done.get("diagnostics"):
         summary = dataclasses.replace(summary, diagnostics=done["diagnostics"])
-    return summary.to_json(target, None if settings is None else {"settings": settings})
+    extra: dict[str, Any] = {"machine": machine()}
+    if settings is not None:
+        extra["settings"] = settings
+    return summary.to_json(target, extra)
 
 
 def load_summaries(results: str | os.PathLike) -> dict[pathlib.Path, RunSummary]:

@@ -221,9 +221,11 @@ def adopt_reused_records(specs: list[RunSpec], reuse: list[pathlib.Path]) -> int
     """Copy into each unrecorded cell's record an identical run's record from a ``reuse`` folder.
 
     A record counts only where its stored settings equal the cell's exactly (label, algorithm, env
-    key, seed and every hyperparameter, ``n_envs`` and ``n_timesteps`` included): a seeded run on
-    CPU is reproducible, so that run *is* this cell's run, and training it again would spend its
-    CPU time for the same numbers. The copy keeps the run's own wall time and says where it came
+    key, seed and every hyperparameter, ``n_envs`` and ``n_timesteps`` included): it is a run of this
+    cell on the same env streams, so training it again would spend CPU time on a second draw of the
+    same cell. It is this machine's run only if it was made here: a seeded run repeats bit for bit on
+    one machine, not across CPUs (br-TD3's runs part between two, docs/results_studies.md); records
+    store their ``machine``. The copy keeps the run's own wall time and machine and says where it came
     from (``copied_from``); the npz is written before the summary, as :func:`collect_run` does.
     Returns how many cells were adopted.
     """
