@@ -16,6 +16,7 @@ import contextlib
 import io
 import os
 import pathlib
+import platform
 import shlex
 import sys
 import time
@@ -31,6 +32,28 @@ def machine_line() -> str:
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     return (f"torch {th.__version__}, {th.get_num_threads()} torch thread(s), {os.cpu_count()} CPU(s), "
             f"load average {load:.2f} at the start")
+
+
+def machine() -> dict[str, str]:
+    """Where a run ran: the CPU model and the versions its numbers depend on, stored in each record.
+
+    A seeded run repeats bit for bit on one machine, not across CPUs: br-TD3's runs on the easy preset
+    part at the second evaluation point between two machines (docs/results_studies.md, the benchmark),
+    so a record copied into another study (``reuse``) says where its numbers were made. Beside
+    :func:`machine_line`, which heads a printed measurement with the machine's load.
+    """
+    import numpy as np
+    import torch
+
+    cpu = platform.processor() or platform.machine()
+    try:
+        for line in pathlib.Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:  # not Linux: platform's answer stands
+        pass
+    return {"cpu": cpu, "numpy": np.__version__, "python": platform.python_version(), "torch": torch.__version__}
 
 
 def add_record_option(parser: argparse.ArgumentParser,

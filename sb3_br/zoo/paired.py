@@ -181,8 +181,8 @@ def paired_section(runs: Sequence[RunSummary], reference: str, variants: Sequenc
         "",
         f"Each cell: the variant minus {titles.get(reference, reference)} on the same seeds (same training and "
         f"evaluation worlds): mean difference [{CONFIDENCE:.0%} paired-bootstrap interval over seeds (expanded "
-        f"percentile, for few seeds), {reps} reps, seed {seed}], and the seeds where the variant is ahead. '{NO_DIFFERENCE}': the interval contains 0, so "
-        f"the two are not ranked; '{TOO_FEW}': fewer than {MIN_RANK_SEEDS} shared seeds, too few for the "
+        f"percentile, for few seeds), {reps} reps, seed {seed}], and the seeds where the variant is ahead. "
+        f"'{NO_DIFFERENCE}': the interval contains 0, so the two are not ranked; '{TOO_FEW}': fewer than {MIN_RANK_SEEDS} shared seeds, too few for the "
         f"interval to mean what it says (with no difference at all, n seeds all agree in sign with "
         f"probability 2^(1-n)). Final numbers: {final}; AUC: the area under the curve over every evaluation "
         "point, divided by the run length. detectable: the smallest difference in final success (in the first "

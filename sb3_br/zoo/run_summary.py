@@ -16,12 +16,12 @@ import dataclasses
 import json
 import os
 import pathlib
-import platform
 from collections.abc import Iterable, Mapping
 from typing import Any
 
 import numpy as np
 
+from sb3_br.common.measured import machine
 from sb3_br.common.utils import atomic_write
 from sb3_br.zoo.plots import load_evaluations
 from sb3_br.zoo.utils import write_text
@@ -252,26 +252,6 @@ def summary_from_evaluations(
         auc_return=area_under_curve(timesteps, results.mean(axis=(1, 2)), run_length),
         last_k_success=last_success, last_k_return=last_return,
     )
-
-
-def machine() -> dict[str, str]:
-    """Where a run ran: the CPU model and the versions its numbers depend on, stored in each record.
-
-    A seeded run repeats bit for bit on one machine, not across CPUs: br-TD3's runs on the easy preset
-    part at the second evaluation point between two machines (docs/results_studies.md, the benchmark),
-    so a record copied into another study (``reuse``) says where its numbers were made.
-    """
-    import torch
-
-    cpu = platform.processor() or platform.machine()
-    try:
-        for line in pathlib.Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:  # not Linux: platform's answer stands
-        pass
-    return {"cpu": cpu, "numpy": np.__version__, "python": platform.python_version(), "torch": torch.__version__}
 
 
 def collect_run(run_folder: str | os.PathLike, results: str | os.PathLike, setting: str,
