@@ -18,6 +18,8 @@ from sb3_br.zoo.paired import (
     MIN_RANK_SEEDS,
     NO_DIFFERENCE,
     TOO_FEW,
+    across_settings,
+    across_settings_section,
     detectable_difference,
     expanded_tail,
     paired_difference,
@@ -30,8 +32,9 @@ from sb3_br.zoo.utils import ZooError
 REPS = 4000
 
 
-def _summary(label: str, seed: int, success: float, ret: float = -100.0, auc: float | None = 0.1) -> RunSummary:
-    return RunSummary(label=label, setting="s", seed=seed, success_rate=success, team_return=ret, d_ev=0, d_ex=0,
+def _summary(label: str, seed: int, success: float, ret: float = -100.0, auc: float | None = 0.1,
+             setting: str = "s") -> RunSummary:
+    return RunSummary(label=label, setting=setting, seed=seed, success_rate=success, team_return=ret, d_ev=0, d_ex=0,
                       agents=("agent_0",), agent_returns=(ret,), wall_time_s=1.0, n_timesteps=1000, final_k=5,
                       n_evaluations=5, final_episodes=200, eval_episodes=50, auc_success=auc, auc_return=ret)
 
@@ -191,6 +194,38 @@ def test_a_variant_paired_with_its_own_reference_gets_its_own_section() -> None:
     assert "## Paired with ref" in first and "| sac | +0.400 [+0.400, +0.400], 6/6 ahead" in first
     assert "sac.anchor" not in first  # only in its own reference's section
     assert "| sac.anchor | +0.100 [+0.100, +0.100], 6/6 ahead" in second
+
+
+def test_pairing_over_settings_averages_each_seeds_differences() -> None:
+    """Two settings, the variant ahead by 0.1 in one and 0.3 in the other on every seed (plus noise):
+    over both, the interval covers 0.2 and excludes 0; a seed missing in one setting does not count;
+    a variant equal to the reference in both is 'no measurable difference'."""
+    rng = np.random.default_rng(5)
+    runs, gaps = [], {"a": 0.1, "b": 0.3}
+    for setting, gap in gaps.items():
+        for s in range(8):
+            base = float(rng.normal(0.4, 0.2))
+            runs.append(_summary("ref", s, base, setting=setting))
+            runs.append(_summary("same", s, base, setting=setting))
+            if not (setting == "b" and s == 7):  # seed 7 lacks setting b
+                runs.append(_summary("up", s, base + gap + float(rng.normal(0, 0.02)), setting=setting))
+    success = lambda r: r.success_rate  # noqa: E731
+    by = across_settings([r for r in runs if r.label == "up"], [r for r in runs if r.label == "ref"], ["a", "b"],
+                         success)
+    assert sorted(by) == list(range(7))
+    assert np.mean(list(by.values())) == pytest.approx(0.2, abs=0.02)
+    text = across_settings_section(runs, "ref", ["ref", "up", "same"], {"final success": (success, 3, ["a", "b"])},
+                                   reps=REPS)
+    rows = {line.split(" | ")[0].strip("| "): line for line in text.splitlines() if line.startswith("| ")}
+    up = paired_difference(by, dict.fromkeys(by, 0.0), reps=REPS)
+    assert up is not None and up.low <= 0.2 <= up.high and up.measurable
+    assert up.text() in rows["up"] and "7/7 ahead" in rows["up"]
+    assert NO_DIFFERENCE in rows["same"] and "ref" not in rows
+    assert "over a, b" in text
+    # Over setting a alone, the gap is a's.
+    only_a = across_settings([r for r in runs if r.label == "up"], [r for r in runs if r.label == "ref"], ["a"],
+                             success)
+    assert len(only_a) == 8 and np.mean(list(only_a.values())) == pytest.approx(0.1, abs=0.02)
 
 
 def test_area_under_curve_by_hand() -> None:

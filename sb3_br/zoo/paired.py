@@ -8,7 +8,9 @@ expanded percentile interval: :func:`expanded_tail`),
 how many seeds the variant is ahead on, and the smallest difference the seeds could have detected
 (:func:`detectable_difference`, from the observed spread of the differences). A difference whose
 interval contains 0 is printed as "no measurable difference", never as a ranking.
-:func:`paired_section` turns the records of a study into that Markdown section.
+:func:`paired_section` turns the records of a study into that Markdown section, one table per setting;
+:func:`across_settings_section` pairs the same seeds over several settings at once (the benchmark's
+"all" column, seed by seed).
 """
 
 from __future__ import annotations
@@ -242,3 +244,65 @@ def _paired_settings(runs: Sequence[RunSummary], reference: str, variants: Seque
                           "(the median detectable difference of the rows) go undetected with these seeds."]
         lines.append("")
     return lines
+
+
+def across_settings(variant: Sequence[RunSummary], reference: Sequence[RunSummary], settings: Sequence[str],
+                    metric: Metric) -> dict[int, float]:
+    """seed -> the mean over ``settings`` of ``variant - reference`` in that seed's runs, for the seeds
+    both have in every one of the settings (each setting weighs the same).
+
+    A seed's runs in two settings are separate runs, so the per-seed means are independent across seeds
+    and the bootstrap over seeds (:func:`paired_difference`) stays valid for them.
+    """
+    per_setting = []
+    for setting in settings:
+        mine = by_seed([s for s in variant if s.setting == setting], metric)
+        ref = by_seed([s for s in reference if s.setting == setting], metric)
+        per_setting.append({seed: mine[seed] - ref[seed] for seed in set(mine) & set(ref)})
+    if not per_setting:
+        return {}
+    seeds = sorted(set.intersection(*(set(d) for d in per_setting)))
+    return {seed: float(np.mean([d[seed] for d in per_setting])) for seed in seeds}
+
+
+def across_settings_section(runs: Sequence[RunSummary], reference: str, variants: Sequence[str],
+                            metrics: Mapping[str, tuple[Metric, int, Sequence[str]]],
+                            titles: Mapping[str, str] | None = None, reps: int = PAIRED_REPS,
+                            seed: int = PAIRED_SEED) -> str:
+    """Markdown: every variant minus ``reference`` over several settings at once, paired by seed
+    (:func:`across_settings`), with the detectable difference in the last metric.
+
+    :param metrics: name -> (value of a run, digits, the settings it is averaged over)
+    :param titles: variant -> the name to print
+    """
+    titles = titles or {}
+    ref = titles.get(reference, reference)
+    names = list(metrics)
+    lines = [
+        f"## Paired with {ref}, over the settings",
+        "",
+        f"Each cell: per seed, the variant minus {ref} in each setting, averaged over the settings (each the same "
+        "weight), then the mean of those per-seed values over the seeds both have in every setting, with the "
+        "interval, the seeds ahead and the wording of the per-setting tables. "
+        + " ".join(f"{name}: over {', '.join(metrics[name][2])}." for name in names)
+        + f" detectable: as above, in {names[-1]}.",
+        "",
+        "| variant | " + " | ".join(names) + " | detectable |",
+        "|---|" + "---|" * (len(names) + 1),
+    ]
+    ref_runs = [s for s in runs if s.label == reference]
+    for variant in variants:
+        if variant == reference:
+            continue
+        var_runs = [s for s in runs if s.label == variant]
+        cells, detect = [], "—"
+        for name in names:
+            metric, digits, settings = metrics[name]
+            diffs = across_settings(var_runs, ref_runs, settings, metric)
+            diff = paired_difference(diffs, dict.fromkeys(diffs, 0.0), reps, seed) if diffs and settings else None
+            cells.append("—" if diff is None else diff.text(digits))
+            if name == names[-1] and diff is not None and math.isfinite(diff.detectable):
+                detect = f"{diff.detectable:.{digits}f}"
+        lines.append(f"| {titles.get(variant, variant)} | " + " | ".join(cells) + f" | {detect} |")
+    lines.append("")
+    return "\n".join(lines)

@@ -32,6 +32,7 @@ from sb3_br.zoo.run_summary import (
 from sb3_br.zoo.schema import validate_env_kwargs, validate_hyperparams
 from sb3_br.zoo.study_file import Study, StudySetting, StudyVariant, load_study
 from sb3_br.zoo.study_report import (
+    across_settings_report,
     diagnostics_table,
     paired_report,
     random_baselines,
@@ -270,7 +271,7 @@ def run_study(opts: StudyOptions) -> dict[str, pathlib.Path]:
     if len(train) < len(specs):  # --variants, --settings: the report still covers every recorded cell
         records = run_grid(specs, report_only=True, name="study", detail=f", output {out}")
     if study.report == "benchmark":
-        from sb3_br.zoo.stats import write_benchmark_report
+        from sb3_br.zoo.stats import load_random_baselines, write_benchmark_report
 
         random_baselines(study, specs, records_dir)
         runs = {r.path: r.summary for r in records.values()}
@@ -278,8 +279,10 @@ def run_study(opts: StudyOptions) -> dict[str, pathlib.Path]:
             raise ZooError(f"{records_dir}: no recorded run of study {study.name!r} yet: nothing to report")
         try:
             reps = {} if study.bootstrap_reps is None else {"reps": study.bootstrap_reps}
-            written = write_benchmark_report(records_dir, out, runs=runs, **reps,
-                                             extra=paired_report(study, records, settings_without_success(records_dir)))
+            no_success = settings_without_success(records_dir)
+            extra = (paired_report(study, records, no_success) + "\n"
+                     + across_settings_report(study, records, load_random_baselines(records_dir), no_success))
+            written = write_benchmark_report(records_dir, out, runs=runs, **reps, extra=extra)
         except ValueError as exc:  # e.g. no run beats the random team yet: the normalized return is undefined
             raise ZooError(f"benchmark report of {study.name!r}: {exc}") from None
     elif study.report == "teams":

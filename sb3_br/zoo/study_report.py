@@ -1,7 +1,8 @@
 """The reports of ``sb3-br study`` (:mod:`sb3_br.zoo.study`), built from a study's records alone.
 
 The table of a ``report: table`` study (:func:`study_table`), the per-team table of ``report: teams``
-(:func:`study_teams_report`), the paired section every kind carries (:func:`paired_report`), the
+(:func:`study_teams_report`), the paired section every kind carries (:func:`paired_report`; the benchmark's over its settings at
+once, :func:`across_settings_report`), the
 final training diagnostics (:func:`diagnostics_table`), and the random team each normalized report
 needs (:func:`random_baselines`, measured once per setting and recorded beside the runs).
 """
@@ -150,6 +151,25 @@ def paired_report(study: Study, records: Mapping[int, Record], no_success: Colle
     reference_of = {v.name: v.paired_with for v in study.variants if v.paired_with and v.paired_with != study.reference}
     return paired_section(runs, study.reference, [v.name for v in study.variants], [s.name for s in study.settings],
                           no_success=sorted(no_success), metrics=metrics, titles=titles, reference_of=reference_of)
+
+
+def across_settings_report(study: Study, records: Mapping[int, Record], random_returns: Mapping[str, float],
+                           no_success: Collection[str] = ()) -> str:
+    """The benchmark's paired comparison over its settings at once
+    (:func:`~sb3_br.zoo.paired.across_settings_section`): final success over the settings with a success
+    flag, normalized return over those where it is defined (the headline table's normalization)."""
+    from sb3_br.zoo.paired import across_settings_section
+    from sb3_br.zoo.scores import normalization_bounds, normalized_return
+
+    runs = [r.summary for r in records.values()]
+    bounds = normalization_bounds(runs, random_returns, skip_undefined=True)
+    settings = [s.name for s in study.settings]
+    metrics = {
+        "final success": ((lambda s: s.success_rate), 3, [st for st in settings if st not in no_success]),
+        "final norm. return": ((lambda s: normalized_return(s, bounds)), 3, [st for st in settings if st in bounds]),
+    }
+    return across_settings_section(runs, study.reference, [v.name for v in study.variants], metrics,
+                                   {v.name: v.column.title for v in study.variants})
 
 
 def diagnostics_table(study: Study, records: Mapping[int, Record]) -> str:
