@@ -196,7 +196,11 @@ def test_benchmark_study_reports_iqm_and_measures_the_random_team(tmp_path: path
         if line.startswith(("| br-TD3-d |", "| MADDPG |")):
             rows.setdefault(line.split("|")[1].strip(), []).append([c.strip() for c in line.split("|")[2:-1]])
     assert set(rows) == {"br-TD3-d", "MADDPG"}
-    assert len(rows["MADDPG"]) == 5 and len(rows["br-TD3-d"]) == 3  # MADDPG's last 2: paired with br-TD3-d, per setting
+    # MADDPG's last 3: paired with br-TD3-d in each setting, then over both settings at once (2 seeds: unranked).
+    assert len(rows["MADDPG"]) == 6 and len(rows["br-TD3-d"]) == 3
+    over_settings = rows["MADDPG"][-1]
+    assert len(over_settings) == 3 and over_settings[0].startswith("too few seeds to rank")
+    assert "## Paired with br-TD3-d, over the settings" in report and "final success: over collection." in report
     for headline, events, cost, *_ in rows.values():  # spread: no success rate and no successful episodes to count
         assert headline[0] == "4" and headline[3] == "—" and "—" not in (headline[1], headline[2], headline[4])
         assert events[1] == "—" and events[0] != "—"
