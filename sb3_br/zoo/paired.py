@@ -227,15 +227,12 @@ def _paired_settings(runs: Sequence[RunSummary], reference: str, variants: Seque
             if variant == reference:
                 continue
             var_runs = [s for s in mine if s.label == variant]
-            cells, detect = [], "—"
-            for name in names:
-                metric, digits = metrics[name]
-                diff = paired_difference(by_seed(var_runs, metric), by_seed(ref_runs, metric), reps, seed)
-                cells.append("—" if diff is None else diff.text(digits))
-                if name == headline and diff is not None and math.isfinite(diff.detectable):
-                    detect = f"{diff.detectable:.{digits}f}"
-                    detectables.append(diff.detectable)
-            lines.append(f"| {titles.get(variant, variant)} | " + " | ".join(cells) + f" | {detect} |")
+            diffs = {name: (paired_difference(by_seed(var_runs, metrics[name][0]), by_seed(ref_runs, metrics[name][0]),
+                                              reps, seed), metrics[name][1]) for name in names}
+            row, detect = _table_row(titles.get(variant, variant), diffs, headline)
+            lines.append(row)
+            if detect is not None:
+                detectables.append(detect)
         if none_succeeded:
             lines += ["", f"No run in {setting} succeeded in its final evaluation: final success cannot tell the "
                           f"variants apart there, and the detectable difference is stated in {headline}."]
@@ -244,6 +241,17 @@ def _paired_settings(runs: Sequence[RunSummary], reference: str, variants: Seque
                           "(the median detectable difference of the rows) go undetected with these seeds."]
         lines.append("")
     return lines
+
+
+def _table_row(title: str, diffs: Mapping[str, tuple[PairedDifference | None, int]],
+               headline: str) -> tuple[str, float | None]:
+    """One variant's Markdown row (each metric's difference, then the detectable difference in
+    ``headline``) and that detectable difference (``None`` where there is none)."""
+    cells = ["—" if diff is None else diff.text(digits) for diff, digits in diffs.values()]
+    diff, digits = diffs[headline]
+    detect = diff.detectable if diff is not None and math.isfinite(diff.detectable) else None
+    shown = "—" if detect is None else f"{detect:.{digits}f}"
+    return f"| {title} | " + " | ".join(cells) + f" | {shown} |", detect
 
 
 def across_settings(variant: Sequence[RunSummary], reference: Sequence[RunSummary], settings: Sequence[str],
@@ -295,14 +303,12 @@ def across_settings_section(runs: Sequence[RunSummary], reference: str, variants
         if variant == reference:
             continue
         var_runs = [s for s in runs if s.label == variant]
-        cells, detect = [], "—"
+        diffs = {}
         for name in names:
             metric, digits, settings = metrics[name]
-            diffs = across_settings(var_runs, ref_runs, settings, metric)
-            diff = paired_difference(diffs, dict.fromkeys(diffs, 0.0), reps, seed) if diffs and settings else None
-            cells.append("—" if diff is None else diff.text(digits))
-            if name == names[-1] and diff is not None and math.isfinite(diff.detectable):
-                detect = f"{diff.detectable:.{digits}f}"
-        lines.append(f"| {titles.get(variant, variant)} | " + " | ".join(cells) + f" | {detect} |")
+            per_seed = across_settings(var_runs, ref_runs, settings, metric)
+            diffs[name] = (paired_difference(per_seed, dict.fromkeys(per_seed, 0.0), reps, seed) if per_seed else None,
+                           digits)
+        lines.append(_table_row(titles.get(variant, variant), diffs, names[-1])[0])
     lines.append("")
     return "\n".join(lines)
