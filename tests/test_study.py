@@ -337,6 +337,26 @@ def test_settings_flag_trains_only_the_named_settings(tmp_path: pathlib.Path, ca
     assert "--settings: 'stattic' is not a setting of" in err and "known: static, other" in err
 
 
+def test_no_report_records_the_cells_and_leaves_the_report_to_report_only(tmp_path: pathlib.Path, capsys):
+    """Workers sharing one records folder train with ``--no-report`` (no pass over every record per
+    cell); ``--report-only`` then writes the report from those records; the flag refuses
+    ``--report-only`` and ``--plan`` in one line."""
+    path = _study(tmp_path, variants=[{"name": "br_td3-d", "algo": "br_td3-d"}])
+    records, out = tmp_path / "records", tmp_path / "out"
+    argv = ["study", "--config", str(path), "--records", str(records), "-f", str(out)]
+    code, stdout, err = call_main([*argv, "--no-report"], capsys)
+    assert code == 0, err
+    assert len(list(records.glob("*/*/seed_*.json"))) == 1
+    assert "no report written (--no-report)" in stdout and "1 of the 1 chosen cell(s) recorded" in stdout
+    assert not (out / "tiny.md").exists()
+    code, stdout, err = call_main([*argv, "--report-only"], capsys)
+    assert code == 0, err
+    assert "br_td3-d" in (out / "tiny.md").read_text()
+    for other in ("--report-only", "--plan"):
+        assert f"--no-report trains cells and writes no report: it cannot go with {other}" in _error(
+            [*argv, "--no-report", other], capsys)
+
+
 def test_a_table_study_finds_the_settings_without_a_success_flag(tmp_path: pathlib.Path):
     """A table study's paired report leaves success out where the world reports none (mpe2's spread):
     the settings are found from one step of each evaluation env, nothing written."""

@@ -6,7 +6,7 @@
     sb3-br export --algo br_td3 --env CooperativeCollection-v0 -f logs [--exp-id 0] [--load-best] -o deploy
     sb3-br plot --algos br_td3 br_sac --env CooperativeCollection-v0 -f logs -o curves.png
     sb3-br reproduce -f reproduction [--algos ...] [--seeds 0 1 ...] [--budget 0.001] [--n-jobs 2] [--records DIR]
-    sb3-br study --config studies/sensitivity.yml [-f OUT] [--records DIR] [--n-jobs 2] [--report-only]
+    sb3-br study --config studies/sensitivity.yml [-f OUT] [--records DIR] [--n-jobs 2] [--report-only | --no-report]
 
 A user error (unknown algorithm or env id, malformed ``key:value``, bad config key or value, a
 storage that cannot be opened) prints one line on stderr and exits with status 2, before anything
@@ -188,6 +188,9 @@ def _study_parser(sub: Any) -> None:
     p.add_argument("--report-only", action="store_true", help="train nothing: write the report from the records alone")
     p.add_argument("--plan", action="store_true",
                    help="train and write nothing: print the cells recorded, reusable and left, with the time left")
+    p.add_argument("--no-report", action="store_true",
+                   help="record the trained cells and write no report (workers sharing one records folder; "
+                        "--report-only writes it once)")
     p.add_argument("--seeds", nargs="+", type=int, default=None, help="seeds (default: the study's)")
     p.add_argument("--budget", type=float, default=None, help="scale factor on n_timesteps (default: the study's)")
     p.add_argument("--variants", nargs="+", default=None, metavar="NAME",
@@ -334,7 +337,7 @@ def _study(args: argparse.Namespace, argv: Sequence[str]) -> int:
     run_study(StudyOptions(config=args.config, out=args.folder, records=args.records, n_jobs=args.n_jobs,
                            report_only=args.report_only, seeds=args.seeds, budget=args.budget, device=args.device,
                            backend=args.backend, ray_address=args.ray_address, variants=args.variants,
-                           settings=args.settings, plan=args.plan))
+                           settings=args.settings, plan=args.plan, no_report=args.no_report))
     return 0
 
 

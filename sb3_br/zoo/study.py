@@ -58,6 +58,8 @@ class StudyOptions:
     :param ray_address: ``HOST:PORT`` of a Ray cluster for ``backend="ray"`` (``None``: a local Ray)
     :param variants: train only these variants (by name; the report still covers every recorded cell)
     :param settings: train only in these settings (by name; the report still covers every recorded cell)
+    :param no_report: record the trained cells and write no report (several workers sharing one records
+        folder each skip the report, which costs a full pass over every record; ``report_only`` writes it once)
     """
 
     config: str
@@ -73,6 +75,7 @@ class StudyOptions:
     variants: list[str] | None = None
     settings: list[str] | None = None
     plan: bool = False
+    no_report: bool = False
 
 
 def cell_config(study: Study, setting: StudySetting, variant: StudyVariant, budget: float) -> RunConfig:
@@ -259,6 +262,9 @@ def run_study(opts: StudyOptions) -> dict[str, pathlib.Path]:
     out, records_dir = output_folders(study, opts)
     budget = study.budget if opts.budget is None else opts.budget
     train = chosen_cells(specs, opts)
+    if opts.no_report and (opts.report_only or opts.plan):
+        other = "--report-only" if opts.report_only else "--plan"
+        raise ZooError(f"--no-report trains cells and writes no report: it cannot go with {other}")
     if opts.plan:
         print(plan_table(study, train, study.reuse, opts.n_jobs))
         return {}
@@ -268,6 +274,10 @@ def run_study(opts: StudyOptions) -> dict[str, pathlib.Path]:
             print(f"study: {adopted} cell(s) copied from identical runs in {', '.join(map(str, study.reuse))}")
     records = run_grid(train, opts.n_jobs, opts.device, opts.report_only, "study",
                        f", budget {budget:g}, output {out}", opts.backend, opts.ray_address)
+    if opts.no_report:
+        print(f"study: {len(records)} of the {len(train)} chosen cell(s) recorded in {records_dir}; no report written "
+              "(--no-report): write it with --report-only")
+        return {}
     if len(train) < len(specs):  # --variants, --settings: the report still covers every recorded cell
         records = run_grid(specs, report_only=True, name="study", detail=f", output {out}")
     if study.report == "benchmark":
