@@ -9,6 +9,7 @@ hand-copy goes stale when a study grows.
 
 from __future__ import annotations
 
+import functools
 import re
 from pathlib import Path
 
@@ -41,6 +42,7 @@ def _close(values: tuple[float, ...], quoted: tuple[float, ...], digits: tuple[i
     return all(abs(v - q) <= 0.5 * 10.0 ** -d + 1e-9 for v, q, d in zip(values, quoted, digits, strict=True))
 
 
+@functools.cache  # the same reports for every prose page
 def _report_intervals() -> list[tuple[float, float, float, int]]:
     """Every interval of the committed reports, with the fewest digits among its three numbers."""
     out = []

@@ -289,10 +289,13 @@ def run_study(opts: StudyOptions) -> dict[str, pathlib.Path]:
             raise ZooError(f"{records_dir}: no recorded run of study {study.name!r} yet: nothing to report")
         try:
             reps = {} if study.bootstrap_reps is None else {"reps": study.bootstrap_reps}
+            # Read once, handed to both the paired sections and the rliable report (which would read them again).
             no_success = settings_without_success(records_dir)
+            random_returns = load_random_baselines(records_dir)
             extra = (paired_report(study, records, no_success) + "\n"
-                     + across_settings_report(study, records, load_random_baselines(records_dir), no_success))
-            written = write_benchmark_report(records_dir, out, runs=runs, **reps, extra=extra)
+                     + across_settings_report(study, records, random_returns, no_success))
+            written = write_benchmark_report(records_dir, out, random_returns=random_returns, runs=runs, **reps,
+                                             no_success=no_success, extra=extra)
         except ValueError as exc:  # e.g. no run beats the random team yet: the normalized return is undefined
             raise ZooError(f"benchmark report of {study.name!r}: {exc}") from None
     elif study.report == "teams":

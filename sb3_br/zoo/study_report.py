@@ -1,10 +1,10 @@
 """The reports of ``sb3-br study`` (:mod:`sb3_br.zoo.study`), built from a study's records alone.
 
 The table of a ``report: table`` study (:func:`study_table`), the per-team table of ``report: teams``
-(:func:`study_teams_report`), the paired section every kind carries (:func:`paired_report`; the benchmark's over its settings at
-once, :func:`across_settings_report`), the
-final training diagnostics (:func:`diagnostics_table`), and the random team each normalized report
-needs (:func:`random_baselines`, measured once per setting and recorded beside the runs).
+(:func:`study_teams_report`), the paired section every kind carries (:func:`paired_report`; the
+benchmark's over all its settings at once, :func:`across_settings_report`), the final training
+diagnostics (:func:`diagnostics_table`), and the random team each normalized report needs
+(:func:`random_baselines`, measured once per setting and recorded beside the runs).
 """
 
 from __future__ import annotations
