@@ -29,7 +29,7 @@ from sb3_br.zoo.lab.study import StudyOptions, adopt_reused_records, load_study,
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 # A committed record made before records stored their provenance, and one of the few that kept a "machine".
-OLD_RECORD = ROOT / "docs" / "results" / "anchor" / "collection3" / "itd3" / "seed_0.json"
+OLD_RECORD = ROOT / "docs" / "results" / "ablation" / "collection3" / "br_td3-d.no_native_critic" / "seed_0.json"
 OLD_WITH_MACHINE = ROOT / "docs" / "results" / "benchmark" / "collection3" / "br_sac-n" / "seed_2.json"
 PROVENANCE_KEYS = {"fingerprint", "git_commit", "git_dirty", "date", "cpu", "cpu_flags", "python", "numpy", "torch",
                    "stable_baselines3", "torch_threads"}
@@ -189,3 +189,40 @@ def test_reuse_copies_only_records_of_todays_fingerprint_and_the_plan_lists_the_
     assert "| s | br_td3-d | 4 | 3 | 2 | 0 | 1 |" in plan
     assert "- s / br_td3-d: seeds 1, fingerprint yesterday" in plan and "- s / br_td3-d: seeds 2, fingerprint unknown" in plan
     assert "seeds 0" not in plan
+
+
+def test_retrain_other_fingerprint_trains_only_the_foreign_cells_and_keeps_their_old_records_until_replaced(
+        tmp_path, monkeypatch):
+    from sb3_br.zoo.lab import grid
+    from sb3_br.zoo.lab.runs import Record
+
+    study_file = tmp_path / "t.yml"
+    study_file.write_text(yaml.safe_dump({
+        "name": "t", "seeds": [0, 1, 2, 3], "settings": [{"name": "s", "env": "Collection3-v0"}],
+        "variants": [{"name": "br_td3-d", "algo": "br_td3-d"}]}))
+    study = load_study(study_file)
+    records = tmp_path / "records"
+    specs = plan_study(study, StudyOptions(config=str(study_file), out=str(tmp_path / "out"), records=str(records)))
+    for spec, fingerprint in zip(specs, ["today", "yesterday", None]):  # seed 3: no record at all
+        _record(records, spec, fingerprint)
+    plan = plan_table(study, specs, [], fingerprint="today", retrain_other_fingerprint=True)
+    assert "| s | br_td3-d | 4 | 3 | 2 | 0 | 3 |" in plan  # seeds 1 and 2 again, seed 3 for the first time
+    trained: list[int] = []
+
+    def fake_run_one(spec, device="auto", *args):
+        # While a cell trains, its old record is still the one on disk: a stop here loses nothing.
+        assert spec.seed == 3 or json.loads(spec.record_path.read_text()).get("provenance") != {"fingerprint": "today"}
+        trained.append(spec.seed)
+        return Record(_record(records, spec, "today"), RunSummary.from_dict(
+            {**json.loads(OLD_RECORD.read_text()), "seed": spec.seed, "provenance": {"fingerprint": "today"}}))
+
+    monkeypatch.setattr(grid, "run_one", fake_run_one)
+    monkeypatch.setattr(grid, "numerics_fingerprint", lambda: "today")
+    out = grid.run_grid(specs, retrain_other_fingerprint=True, name="study")
+    assert trained == [1, 2, 3] and sorted(out) == [0, 1, 2, 3]
+    assert all(json.loads(s.record_path.read_text())["provenance"]["fingerprint"] == "today" for s in specs)
+    # Without the flag a recorded cell never trains again, whatever its fingerprint.
+    _record(records, specs[1], "yesterday")
+    trained.clear()
+    grid.run_grid(specs, name="study")
+    assert trained == []

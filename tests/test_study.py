@@ -289,7 +289,7 @@ def test_plan_counts_recorded_reusable_and_left_cells_and_their_time(tmp_path: p
     # (this machine's fingerprint), so that reuse may copy it.
     from sb3_br.common.provenance import numerics_fingerprint
 
-    template = ROOT / "docs" / "results" / "anchor" / "collection3" / "itd3" / "seed_0.json"
+    template = ROOT / "docs" / "results" / "ablation" / "collection3" / "br_td3-d.no_native_critic" / "seed_0.json"
 
     def write(folder: pathlib.Path, label: str, seed: int, wall: float, settings: object = None) -> None:
         spec = specs[(label, seed)]

@@ -196,6 +196,9 @@ def _study_parser(sub: Any) -> None:
     p.add_argument("--no-report", action="store_true",
                    help="record the trained cells and write no report (workers sharing one records folder; "
                         "--report-only writes it once)")
+    p.add_argument("--retrain-other-fingerprint", action="store_true",
+                   help="train again the chosen cells whose records were made with another numerics fingerprint "
+                        "than this machine's, or with none (each old record stays until its new one replaces it)")
     p.add_argument("--seeds", nargs="+", type=int, default=None, help="seeds (default: the study's)")
     p.add_argument("--budget", type=float, default=None, help="scale factor on n_timesteps (default: the study's)")
     p.add_argument("--variants", nargs="+", default=None, metavar="NAME",
@@ -372,7 +375,8 @@ def _study(args: argparse.Namespace, argv: Sequence[str]) -> int:
     run_study(StudyOptions(config=args.config, out=args.folder, records=args.records, n_jobs=args.n_jobs,
                            report_only=args.report_only, seeds=args.seeds, budget=args.budget, device=args.device,
                            backend=args.backend, ray_address=args.ray_address, variants=args.variants,
-                           settings=args.settings, plan=args.plan, no_report=args.no_report))
+                           settings=args.settings, plan=args.plan, no_report=args.no_report,
+                           retrain_other_fingerprint=args.retrain_other_fingerprint))
     return 0
 
 

@@ -23,11 +23,14 @@ from sb3_br.zoo.workers import worker_pool
 
 def run_grid(specs: list[RunSpec], n_jobs: int = 1, device: str = "auto", report_only: bool = False,
              name: str = "reproduce", detail: str = "", backend: str = "local",
-             ray_address: str | None = None) -> dict[int, Record]:
+             ray_address: str | None = None, retrain_other_fingerprint: bool = False) -> dict[int, Record]:
     """Run every cell of ``specs`` without a record; return the records by cell index.
 
     A cell whose run folder finished (``done.json``) but has no record yet is recorded without
     training again. With ``report_only`` nothing trains: the cells without a record stay missing.
+    With ``retrain_other_fingerprint`` a cell whose record was made with another numerics
+    fingerprint than this machine's, or with none, trains again; its old record stays in place
+    until the new run's record replaces it, so a run stopped halfway loses nothing.
 
     :param n_jobs: local worker processes (``backend="local"``), or the CPUs of the local Ray
         that ``backend="ray"`` starts without ``ray_address``
@@ -42,8 +45,13 @@ def run_grid(specs: list[RunSpec], n_jobs: int = 1, device: str = "auto", report
     check_backend(backend, ray_address, need_ray=not report_only)
     records: dict[int, Record] = {}
     adopted = 0
+    today = numerics_fingerprint() if retrain_other_fingerprint and not report_only else None
+    foreign: dict[int, Record] = {}  # another fingerprint's records, to be replaced by this machine's runs
     for i, spec in enumerate(specs):
         record = read_record(spec)
+        if record is not None and today is not None and record.summary.fingerprint != today:
+            foreign[i] = record
+            continue
         if record is None and not report_only and read_done(spec) is not None:
             record, adopted = write_record(spec), adopted + 1
         if record is not None:
@@ -61,7 +69,8 @@ def run_grid(specs: list[RunSpec], n_jobs: int = 1, device: str = "auto", report
         else:
             where = f"on {min(n_jobs, max(len(pending), 1))} process(es)"
         print(f"{name}: {len(specs)} runs ({len(records)} finished, skipped; {len(pending)} to run {where}), "
-              f"records {specs[0].records}{detail}" + (f"; {adopted} finished run folder(s) recorded" if adopted else ""))
+              f"records {specs[0].records}{detail}" + (f"; {adopted} finished run folder(s) recorded" if adopted else "")
+              + (f"; {len(foreign)} of them to replace a record of another fingerprint" if foreign else ""))
         # The bar only where someone watches; a log file gets the one line per run below.
         bar = tqdm(total=len(specs), initial=len(records), desc=name, unit="run", disable=not sys.stderr.isatty())
         start = time.time()

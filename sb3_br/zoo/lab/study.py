@@ -62,6 +62,9 @@ class StudyOptions:
     :param settings: train only in these settings (by name; the report still covers every recorded cell)
     :param no_report: record the trained cells and write no report (several workers sharing one records
         folder each skip the report, which costs a full pass over every record; ``report_only`` writes it once)
+    :param retrain_other_fingerprint: train again the chosen cells whose records were made with another
+        numerics fingerprint than this machine's, or with none; each old record stays until its new
+        one replaces it (:func:`~sb3_br.zoo.lab.grid.run_grid`)
     """
 
     config: str
@@ -78,6 +81,7 @@ class StudyOptions:
     settings: list[str] | None = None
     plan: bool = False
     no_report: bool = False
+    retrain_other_fingerprint: bool = False
 
 
 def cell_config(study: Study, setting: StudySetting, variant: StudyVariant, budget: float) -> RunConfig:
@@ -179,7 +183,7 @@ def reusable_record(spec: RunSpec, reuse: list[pathlib.Path], fingerprint: str |
 
 
 def plan_table(study: Study, specs: list[RunSpec], reuse: list[pathlib.Path], n_jobs: int = 1,
-               fingerprint: str | None = None) -> str:
+               fingerprint: str | None = None, retrain_other_fingerprint: bool = False) -> str:
     """``study --plan``: per setting and variant, the cells recorded (and how many of those come from
     another numerics fingerprint than today's, or from none), those a ``reuse`` folder holds with
     today's fingerprint (copied at the next run), those left to train, and the time they would take at
@@ -188,6 +192,8 @@ def plan_table(study: Study, specs: list[RunSpec], reuse: list[pathlib.Path], n_
     and nothing is written.
 
     :param fingerprint: today's fingerprint (``None``: :func:`~sb3_br.common.provenance.numerics_fingerprint`)
+    :param retrain_other_fingerprint: the cells of another fingerprint's records count as to train
+        (``study --retrain-other-fingerprint``)
     """
     fingerprint = numerics_fingerprint() if fingerprint is None else fingerprint
     rows = ["| setting | variant | cells | recorded | other fingerprint | from reuse | to train | median wall "
@@ -213,8 +219,8 @@ def plan_table(study: Study, specs: list[RunSpec], reuse: list[pathlib.Path], n_
                 seeds = sorted(s.seed for s in foreign if (s.fingerprint or UNKNOWN) == found)
                 others.append(f"- {setting.name} / {variant.name}: seeds {_seed_list(seeds)}, fingerprint {found}")
             known[(setting.name, variant.name)] = recorded + reusable
-            plan.append((setting.name, variant.name, len(mine), len(recorded), len(foreign), len(reusable),
-                         len(mine) - len(recorded) - len(reusable)))
+            left = len(mine) - len(recorded) - len(reusable) + (len(foreign) if retrain_other_fingerprint else 0)
+            plan.append((setting.name, variant.name, len(mine), len(recorded), len(foreign), len(reusable), left))
     base = {v.name: v.base for v in study.variants}
     total, unknown, left_all = 0.0, 0, 0
     for setting, variant, cells, recorded, foreign, reusable, left in plan:
@@ -244,7 +250,9 @@ def plan_table(study: Study, specs: list[RunSpec], reuse: list[pathlib.Path], n_
     if others:
         lines += ["", f"Recorded cells from another numerics fingerprint than today's ({fingerprint}) or from none "
                       "(made before records stored one): the report treats their pairs with today's runs as unpaired "
-                      "draws.", *others]
+                      "draws" + ("; --retrain-other-fingerprint trains them again (counted above)."
+                                 if retrain_other_fingerprint else "; --retrain-other-fingerprint trains them again."),
+                  *others]
     return "\n".join(lines)
 
 
@@ -317,7 +325,8 @@ def run_study(opts: StudyOptions) -> dict[str, pathlib.Path]:
         other = "--report-only" if opts.report_only else "--plan"
         raise ZooError(f"--no-report trains cells and writes no report: it cannot go with {other}")
     if opts.plan:
-        print(plan_table(study, train, study.reuse, opts.n_jobs))
+        print(plan_table(study, train, study.reuse, opts.n_jobs,
+                         retrain_other_fingerprint=opts.retrain_other_fingerprint))
         return {}
     if study.reuse and not opts.report_only:
         adopted = adopt_reused_records(specs, study.reuse)
@@ -328,7 +337,8 @@ def run_study(opts: StudyOptions) -> dict[str, pathlib.Path]:
             print(f"study: {refused} identical run(s) in the reuse folders not copied: made with another numerics "
                   f"fingerprint than today's ({numerics_fingerprint()}) or with none")
     records = run_grid(train, opts.n_jobs, opts.device, opts.report_only, "study",
-                       f", budget {budget:g}, output {out}", opts.backend, opts.ray_address)
+                       f", budget {budget:g}, output {out}", opts.backend, opts.ray_address,
+                       retrain_other_fingerprint=opts.retrain_other_fingerprint)
     if opts.no_report:
         print(f"study: {len(records)} of the {len(train)} chosen cell(s) recorded in {records_dir}; no report written "
               "(--no-report): write it with --report-only")
