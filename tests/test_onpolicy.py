@@ -17,6 +17,7 @@ from toy_team_env import ToyTeamEnv
 import envs
 from sb3_br import IPPO, MAPPO, SuperSuitPPO, TeamEvalCallback, evaluate_team, train_supersuit_ppo
 from sb3_br.common.onpolicy import SHARED
+from sb3_br.zoo.hyperparams_opt import PPO_NET_ARCHS
 
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
@@ -363,3 +364,25 @@ def test_sb3s_protocol_answers_per_agent(team_cls, kwargs):
     other.learn(32)
     for name in model.agent_names:
         assert_same_parameters(parameters_of(model, name), parameters_of(other, name))
+
+
+@pytest.mark.parametrize("team_cls", [IPPO, MAPPO])
+@pytest.mark.parametrize("arch", sorted(PPO_NET_ARCHS))
+def test_every_network_the_ppo_sampler_draws_builds_the_team(team_cls, arch):
+    # The sampler writes PPO's dict(pi=..., vf=...): the team's checks take SB3's PPO key, not TD3's qf.
+    net_arch = eval(PPO_NET_ARCHS[arch], {"dict": dict})
+    team = team_cls("MlpPolicy", collection(n_envs=2), n_steps=8, batch_size=8, seed=0,
+                    policy_kwargs={"net_arch": net_arch})
+    team.learn(16)
+    widths = [m.out_features for m in team.policy["agent_0"].mlp_extractor.value_net
+              if isinstance(m, th.nn.Linear)]
+    assert widths == net_arch["vf"]
+
+
+def test_an_off_policy_team_refuses_ppos_value_key_naming_its_own():
+    from sb3_br import ITD3
+
+    with pytest.raises(ValueError, match=r"dict\(pi=\[\.\.\.\], qf=\[\.\.\.\]\) \(actor, critics\)"):
+        ITD3("MlpPolicy", collection(n_envs=2), policy_kwargs={"net_arch": {"pi": [32], "vf": [32]}})
+    with pytest.raises(ValueError, match=r"IPPO, agent 'agent_0'.*dict\(pi=\[\.\.\.\], vf=\[\.\.\.\]\) \(actor, value"):
+        IPPO("MlpPolicy", collection(n_envs=2), policy_kwargs={"net_arch": {"pi": [32], "qf": [32]}})

@@ -117,14 +117,16 @@ def _layer_sizes(v: Any) -> bool:
     return isinstance(v, list) and all(_is_int(h) and h >= 1 for h in v)
 
 
-def _net_arch(v: Any) -> str | None:
+def _net_arch(v: Any, critic: str = "qf") -> str | None:
     # SB3 asserts a list or a dict (a tuple fails its isinstance check) and only later meets a layer size
-    # that is no integer, as a TypeError deep in torch.
+    # that is no integer, as a TypeError deep in torch. The dict's critic key is SB3's: ``qf`` for the
+    # off-policy learners' Q-networks, ``vf`` for PPO's value network.
     if _layer_sizes(v):
         return None
-    if isinstance(v, dict) and set(v) == {"pi", "qf"} and all(_layer_sizes(v[k]) for k in ("pi", "qf")):
+    if isinstance(v, dict) and set(v) == {"pi", critic} and all(_layer_sizes(v[k]) for k in ("pi", critic)):
         return None
-    return "a list of layer sizes (integers >= 1, e.g. [64, 64]) or dict(pi=[...], qf=[...]) (actor, critics)"
+    what = "critics" if critic == "qf" else "value function"
+    return f"a list of layer sizes (integers >= 1, e.g. [64, 64]) or dict(pi=[...], {critic}=[...]) (actor, {what})"
 
 
 def _br_net_arch(v: Any) -> str | None:
@@ -136,23 +138,33 @@ def _br_net_arch(v: Any) -> str | None:
 POLICY_CHECKS: dict[str, Callable[[Any], str | None]] = {"net_arch": _net_arch, "br_net_arch": _br_net_arch}
 
 
-def check_policy_kwargs(algo: str, agent: str, policy_kwargs: Any) -> None:
+def check_policy_kwargs(algo: str, agent: str, policy_kwargs: Any, critic_key: str = "qf") -> None:
     """Refuse a ``policy_kwargs`` that is not a mapping, or a ``net_arch`` / ``br_net_arch`` SB3 would
     meet with an assertion or a torch ``TypeError`` (one line naming the agent and the key).
 
     :param algo: the team class's name, for the message
     :param agent: the agent the arguments are for
     :param policy_kwargs: the agent's ``policy_kwargs`` (``None``: nothing to check)
+    :param critic_key: the critic's key of a dict ``net_arch``, as SB3 names it: ``"qf"`` (TD3, SAC),
+        ``"vf"`` (PPO)
     """
     if policy_kwargs is None:
         return
     if not isinstance(policy_kwargs, Mapping):
         raise ValueError(f"{algo}, agent {agent!r}: 'policy_kwargs' must be a dict such as dict(net_arch=[64, 64]), "
                          f"got {policy_kwargs!r}.")
-    for key, check in POLICY_CHECKS.items():
+    checks = {**POLICY_CHECKS, "net_arch": lambda v: _net_arch(v, critic_key)}
+    for key, check in checks.items():
         if key in policy_kwargs and (expected := check(policy_kwargs[key])) is not None:
             raise ValueError(f"{algo}, agent {agent!r}: policy_kwargs[{key!r}] must be {expected}, "
                              f"got {policy_kwargs[key]!r}.")
+
+
+def _critic_key(learner_class: type) -> str:
+    """``"vf"`` for an SB3 on-policy learner (PPO's value network), ``"qf"`` otherwise."""
+    from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
+
+    return "vf" if isinstance(learner_class, type) and issubclass(learner_class, OnPolicyAlgorithm) else "qf"
 
 
 def check_seed(owner: str, seed: Any) -> int | None:
@@ -234,7 +246,7 @@ def check_learner_kwargs(algo: str, learner_class: type, agent: str, kwargs: Map
         expected = check(value) if check is not None else None
         if expected is not None:
             raise ValueError(f"{algo}, agent {agent!r}: {key!r} must be {expected}, got {value!r}.")
-    check_policy_kwargs(algo, agent, kwargs.get("policy_kwargs"))
+    check_policy_kwargs(algo, agent, kwargs.get("policy_kwargs"), _critic_key(learner_class))
     if action_space is not None:
         check_action_noise(algo, agent, kwargs.get("action_noise"), action_space)
 

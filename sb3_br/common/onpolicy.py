@@ -131,6 +131,7 @@ class OnPolicyTeam(TeamAlgorithm):
 
     learner_class: ClassVar[type[OnPolicyLearner]]  # type: ignore[assignment]
     default_learner_kwargs: ClassVar[dict[str, Any]] = {"policy_kwargs": {"net_arch": DEFAULT_NET_ARCH}}
+    net_arch_critic_key: ClassVar[str] = "vf"
     share_parameters: bool = False
 
     def __init__(self, policy: str | type, env: Any, *, share_parameters: bool = False, learners: str = "local",

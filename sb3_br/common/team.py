@@ -113,6 +113,8 @@ class TeamAlgorithm(TeamRollout, TeamProtocol):
     default_learner_kwargs: ClassVar[dict[str, Any]] = {}
     # Whether the learner takes ``layout=AgentLayout`` (the families written here); SB3's own do not.
     learner_takes_layout: ClassVar[bool] = False
+    # The critic's key of a dict ``net_arch``, as SB3's learners read it (PPO's value network: "vf").
+    net_arch_critic_key: ClassVar[str] = "qf"
     # What a team saved before these options existed trains with.
     threads: int | str | None = None
     precision: str = "float32"
@@ -203,7 +205,7 @@ class TeamAlgorithm(TeamRollout, TeamProtocol):
             raise ValueError(f"agent_kwargs names unknown agents {unknown}; the env's agents are {self.agent_names}.")
         given = {**self.learner_kwargs, **self.agent_kwargs.get(agent, {})}
         # Before the merge with the defaults, which reads policy_kwargs as a mapping.
-        checks.check_policy_kwargs(type(self).__name__, agent, given.get("policy_kwargs"))
+        checks.check_policy_kwargs(type(self).__name__, agent, given.get("policy_kwargs"), self.net_arch_critic_key)
         kwargs = with_defaults(self.default_learner_kwargs, given)
         for key in _TEAM_KWARGS:
             if key in kwargs:
