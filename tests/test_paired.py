@@ -397,3 +397,31 @@ def test_every_br_variant_is_paired_with_its_independent_twin(tmp_path: pathlib.
     assert "| br-SAC-d − ISAC | +0.100 [+0.100, +0.100], 6/6 ahead" in over
     without = load_study(_study_file(tmp_path, variants=[v for v in variants if v["name"] != "isac"]))
     assert study_twins(without) == {"br_td3-d": "itd3"}
+
+
+def test_also_paired_with_adds_a_second_reference_beside_the_first(tmp_path: pathlib.Path) -> None:
+    """MAPPO 0.2 above br-TD3-d and 0.05 below ISAC on every seed: its row stays in the reference's section
+    and a section of ISAC as its second reference shows −0.050, per setting and over the settings; the key
+    names another variant, not the variant's own reference."""
+    from sb3_br.zoo.lab.runs import Record
+    from sb3_br.zoo.lab.study_report import across_settings_report, paired_report, study_second_references
+
+    variants = [{"name": "br_td3-d", "algo": "br_td3-d"}, {"name": "isac", "algo": "isac"},
+                {"name": "mappo", "algo": "mappo", "also_paired_with": "isac"}]
+    study = load_study(_study_file(tmp_path, variants=variants, seeds=list(range(6))))
+    assert study_second_references(study) == {"mappo": "isac"}
+    values = {"br_td3-d": 0.1, "isac": 0.35, "mappo": 0.3}
+    runs = [_summary(label, seed, base + 0.01 * seed) for label, base in values.items() for seed in range(6)]
+    records = {i: Record(tmp_path / f"{i}.json", run) for i, run in enumerate(runs)}
+    main, second = paired_report(study, records).split("## Paired with ISAC too")
+    assert "| MAPPO | +0.200 [+0.200, +0.200], 6/6 ahead" in main
+    assert "second reference of MAPPO" in second and "| MAPPO | −0.050 [−0.050, −0.050], 0/6 ahead" in second
+    assert "## Paired with the independent twin" not in second  # br-TD3-d's twin, ITD3, is not in the study
+    over = across_settings_report(study, records, {"s": 0.0}).split("## Paired with ISAC too, over the settings")[1]
+    assert "| MAPPO | " in over and "−0.050 [−0.050, −0.050]" in over
+    variants[2]["also_paired_with"] = "br_td3-d"
+    with pytest.raises(ZooError, match=r"\(mappo\): 'also_paired_with': 'br_td3-d' is its reference already"):
+        load_study(_study_file(tmp_path, variants=variants))
+    variants[2]["also_paired_with"] = "z"
+    with pytest.raises(ZooError, match=r"'also_paired_with' must name one of the variants"):
+        load_study(_study_file(tmp_path, variants=variants))

@@ -96,7 +96,8 @@ SUMMARY_METRICS: dict[str, tuple[Metric, int]] = {
 def paired_section(runs: Sequence[RunSummary], reference: str, variants: Sequence[str], settings: Sequence[str],
                    no_success: Sequence[str] = (), metrics: Mapping[str, tuple[Metric, int]] | None = None,
                    titles: Mapping[str, str] | None = None, reps: int = PAIRED_REPS, seed: int = PAIRED_SEED,
-                   reference_of: Mapping[str, str] | None = None, twins: Mapping[str, str] | None = None) -> str:
+                   reference_of: Mapping[str, str] | None = None, twins: Mapping[str, str] | None = None,
+                   also: Mapping[str, str] | None = None) -> str:
     """Markdown: per setting, every variant minus ``reference`` on each metric, paired by seed, and what
     the seeds could detect.
 
@@ -108,6 +109,8 @@ def paired_section(runs: Sequence[RunSummary], reference: str, variants: Sequenc
         anchored br-SAC-d with br-SAC-d); each such reference gets its own section after the first
     :param twins: best-response variant -> its independent twin (:func:`independent_twins`): a last
         section pairs each with its twin, beside its pairing with ``reference``
+    :param also: variant -> a second reference it is paired with too (the study's ``also_paired_with``:
+        e.g. the on-policy rows with the best off-policy one), in a section per second reference
     """
     metrics = SUMMARY_METRICS if metrics is None else metrics
     titles = titles or {}
@@ -144,6 +147,12 @@ def paired_section(runs: Sequence[RunSummary], reference: str, variants: Sequenc
                   + ", ".join(titles.get(v, v) for v in members) + ".", "",
                   *_unpaired_count(unpaired, len(members) * len(settings))]
         lines += body
+    for other, members in _second_references(variants, also):
+        body, unpaired = _paired_settings(runs, [(v, other) for v in members], settings, no_success, metrics, titles,
+                                          reps, seed)
+        lines += [f"## Paired with {titles.get(other, other)} too", "", _also_words(other, members, titles), "",
+                  *_unpaired_count(unpaired, len(members) * len(settings))]
+        lines += body
     pairs = _twin_pairs(variants, twins, reference, reference_of)
     if pairs:
         body, unpaired = _paired_settings(runs, pairs, settings, no_success, metrics, titles, reps, seed,
@@ -174,6 +183,19 @@ def independent_twins(variants: Sequence[tuple[str, str]]) -> dict[str, str]:
         first.setdefault(algo, name)
     return {name: first[TWIN_ALGOS[algo]] for name, algo in variants
             if algo in TWIN_ALGOS and TWIN_ALGOS[algo] in first}
+
+
+def _second_references(variants: Sequence[str], also: Mapping[str, str] | None) -> list[tuple[str, list[str]]]:
+    """``(second reference, its variants)`` in the study's order, from ``also`` (variant -> second reference)."""
+    also = also or {}
+    return [(other, [v for v in variants if also.get(v) == other])
+            for other in dict.fromkeys(also[v] for v in variants if v in also)]
+
+
+def _also_words(other: str, members: Sequence[str], titles: Mapping[str, str]) -> str:
+    """The legend of a second reference's section."""
+    return (f"As above, with {titles.get(other, other)} as a second reference of "
+            + ", ".join(titles.get(v, v) for v in members) + ", beside their pairing with the study's reference.")
 
 
 def _twin_pairs(variants: Sequence[str], twins: Mapping[str, str] | None, reference: str,
@@ -306,13 +328,15 @@ def across_settings_difference(variant: Sequence[RunSummary], reference: Sequenc
 def across_settings_section(runs: Sequence[RunSummary], reference: str, variants: Sequence[str],
                             metrics: Mapping[str, tuple[Metric, int, Sequence[str]]],
                             titles: Mapping[str, str] | None = None, reps: int = PAIRED_REPS,
-                            seed: int = PAIRED_SEED, twins: Mapping[str, str] | None = None) -> str:
+                            seed: int = PAIRED_SEED, twins: Mapping[str, str] | None = None,
+                            also: Mapping[str, str] | None = None) -> str:
     """Markdown: every variant minus ``reference`` over several settings at once, paired by seed
     (:func:`across_settings_difference`), with the detectable difference in the last metric.
 
     :param metrics: name -> (value of a run, digits, the settings it is averaged over)
     :param titles: variant -> the name to print
     :param twins: best-response variant -> its independent twin: a second table pairs each with its twin
+    :param also: variant -> a second reference it is paired with too (:func:`paired_section`)
     """
     titles = titles or {}
     ref = titles.get(reference, reference)
@@ -336,6 +360,13 @@ def across_settings_section(runs: Sequence[RunSummary], reference: str, variants
         *rows,
         "",
     ]
+    for other, members in _second_references(variants, also):
+        rows, unpaired = _across_rows(runs, [(v, other) for v in members], metrics, titles, reps, seed)
+        lines += [f"## Paired with {titles.get(other, other)} too, over the settings", "",
+                  _also_words(other, members, titles) + " Over the settings as above.", "",
+                  *_unpaired_count(unpaired, len(members)),
+                  "| variant | " + " | ".join(names) + " | detectable |", "|---|" + "---|" * (len(names) + 1),
+                  *rows, ""]
     pairs = _twin_pairs(variants, twins, reference)
     if pairs:
         rows, unpaired = _across_rows(runs, pairs, metrics, titles, reps, seed, pair_titles=True)

@@ -18,7 +18,8 @@ of Table 1 -- ``br_td3-d``, ``maddpg``, ... -- with optional overrides that chan
     hyperparams: {}             # optional: over every cell
     reference: br_td3-d         # optional: the variant every other is compared with, seed by seed
                                 # (zoo/paired.py; default: the first variant); a variant's own
-                                # 'paired_with: br_sac-d' compares it with that variant instead
+                                # 'paired_with: br_sac-d' compares it with that variant instead, and
+                                # 'also_paired_with: isac' with that variant too, in a section of its own
     bootstrap_reps: 2000        # optional, 'report: benchmark' only: rliable's bootstrap replications
                                 # (default stats.BOOTSTRAP_REPS; a test's tiny study needs fewer)
     eval_episodes: 50           # optional: greedy episodes per evaluation point (default: each entry's)
@@ -59,7 +60,8 @@ STUDY_KEYS = ("name", "description", "report", "seeds", "budget", "n_envs", "hyp
               "reference", "bootstrap_reps", "settings", "variants", *(EVALUATION_KEYS := ("eval_episodes", "eval_worlds",
                                                                           "final_eval_episodes")))
 SETTING_KEYS = ("name", "description", "env", "env_kwargs", "eval_env_kwargs", "hyperparams", "seeds")
-VARIANT_KEYS = ("name", "description", "algo", "hyperparams", "env_kwargs", "eval_env_kwargs", "paired_with")
+VARIANT_KEYS = ("name", "description", "algo", "hyperparams", "env_kwargs", "eval_env_kwargs", "paired_with",
+                "also_paired_with")
 # Hyperparameters a study sets in its own way: the budget scales n_timesteps, n_envs is one key,
 # env kwargs are merged (a hyperparams 'env_kwargs' would replace the entry's whole mapping).
 STUDY_OWNED = {"n_timesteps": "budget", "n_envs": "n_envs", "env_kwargs": "env_kwargs",
@@ -93,6 +95,7 @@ class StudyVariant:
     where: str = "variants"
     base: str = ""  # the column label it varies ('algo'), e.g. br_td3-d
     paired_with: str = ""  # the variant its paired comparison subtracts ('' : the study's reference)
+    also_paired_with: str = ""  # a second variant it is compared with too ('': none)
 
 
 @dataclass
@@ -225,9 +228,12 @@ def load_study(path: str | pathlib.Path) -> Study:
         paired_with = entry.get("paired_with", "")
         if not isinstance(paired_with, str) or paired_with == variant_name:
             raise ZooError(f"{at}: 'paired_with' must name another variant, got {paired_with!r}")
+        also = entry.get("also_paired_with", "")
+        if not isinstance(also, str) or also == variant_name:
+            raise ZooError(f"{at}: 'also_paired_with' must name another variant, got {also!r}")
         variants.append(StudyVariant(variant_name, Column(variant_name, base.algo, title, dict(base.params)),
                                      hyperparams, _mapping(entry, "env_kwargs", at),
-                                     _mapping(entry, "eval_env_kwargs", at), at, base.label, paired_with))
+                                     _mapping(entry, "eval_env_kwargs", at), at, base.label, paired_with, also))
     for kind, names in (("settings", [s.name for s in settings]), ("variants", [v.name for v in variants])):
         twice = sorted({n for n in names if names.count(n) > 1})
         if twice:
@@ -240,6 +246,12 @@ def load_study(path: str | pathlib.Path) -> Study:
         if v.paired_with and v.paired_with not in names:
             raise ZooError(f"{v.where}: 'paired_with' must name one of the variants ({', '.join(names)}), "
                            f"got {v.paired_with!r}")
+        if v.also_paired_with and v.also_paired_with not in names:
+            raise ZooError(f"{v.where}: 'also_paired_with' must name one of the variants ({', '.join(names)}), "
+                           f"got {v.also_paired_with!r}")
+        if v.also_paired_with and v.also_paired_with in (reference, v.paired_with):
+            raise ZooError(f"{v.where}: 'also_paired_with': {v.also_paired_with!r} is its reference already; "
+                           "name another variant")
         if v.paired_with and v.name == reference:
             raise ZooError(f"{v.where}: 'paired_with': the study's reference is compared with nothing; "
                            "drop the key or choose another reference")

@@ -142,6 +142,11 @@ def study_twins(study: Study) -> dict[str, str]:
     return independent_twins([(v.name, v.column.algo) for v in study.variants])
 
 
+def study_second_references(study: Study) -> dict[str, str]:
+    """Variant -> the second reference its ``also_paired_with`` names (the variants that have one)."""
+    return {v.name: v.also_paired_with for v in study.variants if v.also_paired_with}
+
+
 def paired_report(study: Study, records: Mapping[int, Record], no_success: Collection[str] = ()) -> str:
     """The report's paired section: every variant minus the study's reference, seed by seed, then each
     best-response variant minus its independent twin (:func:`~sb3_br.zoo.lab.paired.paired_section`)."""
@@ -160,7 +165,7 @@ def paired_report(study: Study, records: Mapping[int, Record], no_success: Colle
     reference_of = {v.name: v.paired_with for v in study.variants if v.paired_with and v.paired_with != study.reference}
     return paired_section(runs, study.reference, [v.name for v in study.variants], [s.name for s in study.settings],
                           no_success=sorted(no_success), metrics=metrics, titles=titles, reference_of=reference_of,
-                          twins=study_twins(study))
+                          twins=study_twins(study), also=study_second_references(study))
 
 
 def across_settings_report(study: Study, records: Mapping[int, Record], random_returns: Mapping[str, float],
@@ -180,7 +185,8 @@ def across_settings_report(study: Study, records: Mapping[int, Record], random_r
         "final norm. return": ((lambda s: normalized_return(s, bounds)), 3, [st for st in settings if st in bounds]),
     }
     return across_settings_section(runs, study.reference, [v.name for v in study.variants], metrics,
-                                   {v.name: v.column.title for v in study.variants}, twins=study_twins(study))
+                                   {v.name: v.column.title for v in study.variants}, twins=study_twins(study),
+                                   also=study_second_references(study))
 
 
 def diagnostics_table(study: Study, records: Mapping[int, Record]) -> str:
