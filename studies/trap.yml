@@ -40,7 +40,9 @@ variants:
   - {name: isac, algo: isac}
   - {name: maddpg, algo: maddpg}
   - {name: masac, algo: masac}
-  # The on-policy baselines users run instead (zoo_configs/{ippo,mappo,ppo_supersuit}.yml, the same budgets).
-  - {name: ippo, algo: ippo}
-  - {name: mappo, algo: mappo}
-  - {name: ppo_supersuit, algo: ppo_supersuit}
+  # The on-policy baselines users run instead (zoo_configs/{ippo,mappo,ppo_supersuit}.yml, the same budgets),
+  # each paired with ITD3 (the reference), with the paper's br-TD3-d and with the best off-policy row on the
+  # game (br-SAC-d with both searches: 10 of its first 10 seeds in the global basin).
+  - {name: ippo, algo: ippo, also_paired_with: [br_td3-d, br_sac-d.search+leader]}
+  - {name: mappo, algo: mappo, also_paired_with: [br_td3-d, br_sac-d.search+leader]}
+  - {name: ppo_supersuit, algo: ppo_supersuit, also_paired_with: [br_td3-d, br_sac-d.search+leader]}

@@ -409,19 +409,22 @@ def test_also_paired_with_adds_a_second_reference_beside_the_first(tmp_path: pat
     variants = [{"name": "br_td3-d", "algo": "br_td3-d"}, {"name": "isac", "algo": "isac"},
                 {"name": "mappo", "algo": "mappo", "also_paired_with": "isac"}]
     study = load_study(_study_file(tmp_path, variants=variants, seeds=list(range(6))))
-    assert study_second_references(study) == {"mappo": "isac"}
+    assert study_second_references(study) == {"mappo": ("isac",)}
     values = {"br_td3-d": 0.1, "isac": 0.35, "mappo": 0.3}
     runs = [_summary(label, seed, base + 0.01 * seed) for label, base in values.items() for seed in range(6)]
     records = {i: Record(tmp_path / f"{i}.json", run) for i, run in enumerate(runs)}
     main, second = paired_report(study, records).split("## Paired with ISAC too")
     assert "| MAPPO | +0.200 [+0.200, +0.200], 6/6 ahead" in main
-    assert "second reference of MAPPO" in second and "| MAPPO | −0.050 [−0.050, −0.050], 0/6 ahead" in second
+    assert "another reference of MAPPO" in second and "| MAPPO | −0.050 [−0.050, −0.050], 0/6 ahead" in second
     assert "## Paired with the independent twin" not in second  # br-TD3-d's twin, ITD3, is not in the study
     over = across_settings_report(study, records, {"s": 0.0}).split("## Paired with ISAC too, over the settings")[1]
     assert "| MAPPO | " in over and "−0.050 [−0.050, −0.050]" in over
     variants[2]["also_paired_with"] = "br_td3-d"
     with pytest.raises(ZooError, match=r"\(mappo\): 'also_paired_with': 'br_td3-d' is its reference already"):
         load_study(_study_file(tmp_path, variants=variants))
-    variants[2]["also_paired_with"] = "z"
-    with pytest.raises(ZooError, match=r"'also_paired_with' must name one of the variants"):
+    variants[2]["also_paired_with"] = ["isac", "z"]
+    with pytest.raises(ZooError, match=r"'also_paired_with' must name one of the variants .*got 'z'"):
+        load_study(_study_file(tmp_path, variants=variants))
+    variants[2]["also_paired_with"] = [1]
+    with pytest.raises(ZooError, match=r"'also_paired_with' must name another variant, or a list of them, got \[1\]"):
         load_study(_study_file(tmp_path, variants=variants))

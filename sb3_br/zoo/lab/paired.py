@@ -97,7 +97,7 @@ def paired_section(runs: Sequence[RunSummary], reference: str, variants: Sequenc
                    no_success: Sequence[str] = (), metrics: Mapping[str, tuple[Metric, int]] | None = None,
                    titles: Mapping[str, str] | None = None, reps: int = PAIRED_REPS, seed: int = PAIRED_SEED,
                    reference_of: Mapping[str, str] | None = None, twins: Mapping[str, str] | None = None,
-                   also: Mapping[str, str] | None = None) -> str:
+                   also: Mapping[str, Sequence[str]] | None = None) -> str:
     """Markdown: per setting, every variant minus ``reference`` on each metric, paired by seed, and what
     the seeds could detect.
 
@@ -109,8 +109,8 @@ def paired_section(runs: Sequence[RunSummary], reference: str, variants: Sequenc
         anchored br-SAC-d with br-SAC-d); each such reference gets its own section after the first
     :param twins: best-response variant -> its independent twin (:func:`independent_twins`): a last
         section pairs each with its twin, beside its pairing with ``reference``
-    :param also: variant -> a second reference it is paired with too (the study's ``also_paired_with``:
-        e.g. the on-policy rows with the best off-policy one), in a section per second reference
+    :param also: variant -> other references it is paired with too (the study's ``also_paired_with``:
+        e.g. the on-policy rows with the best off-policy one), in a section per such reference
     """
     metrics = SUMMARY_METRICS if metrics is None else metrics
     titles = titles or {}
@@ -185,16 +185,17 @@ def independent_twins(variants: Sequence[tuple[str, str]]) -> dict[str, str]:
             if algo in TWIN_ALGOS and TWIN_ALGOS[algo] in first}
 
 
-def _second_references(variants: Sequence[str], also: Mapping[str, str] | None) -> list[tuple[str, list[str]]]:
-    """``(second reference, its variants)`` in the study's order, from ``also`` (variant -> second reference)."""
+def _second_references(variants: Sequence[str], also: Mapping[str, Sequence[str]] | None
+                       ) -> list[tuple[str, list[str]]]:
+    """``(other reference, its variants)`` in the study's order, from ``also`` (variant -> other references)."""
     also = also or {}
-    return [(other, [v for v in variants if also.get(v) == other])
-            for other in dict.fromkeys(also[v] for v in variants if v in also)]
+    return [(other, [v for v in variants if other in also.get(v, ())])
+            for other in dict.fromkeys(o for v in variants for o in also.get(v, ()))]
 
 
 def _also_words(other: str, members: Sequence[str], titles: Mapping[str, str]) -> str:
     """The legend of a second reference's section."""
-    return (f"As above, with {titles.get(other, other)} as a second reference of "
+    return (f"As above, with {titles.get(other, other)} as another reference of "
             + ", ".join(titles.get(v, v) for v in members) + ", beside their pairing with the study's reference.")
 
 
@@ -329,14 +330,14 @@ def across_settings_section(runs: Sequence[RunSummary], reference: str, variants
                             metrics: Mapping[str, tuple[Metric, int, Sequence[str]]],
                             titles: Mapping[str, str] | None = None, reps: int = PAIRED_REPS,
                             seed: int = PAIRED_SEED, twins: Mapping[str, str] | None = None,
-                            also: Mapping[str, str] | None = None) -> str:
+                            also: Mapping[str, Sequence[str]] | None = None) -> str:
     """Markdown: every variant minus ``reference`` over several settings at once, paired by seed
     (:func:`across_settings_difference`), with the detectable difference in the last metric.
 
     :param metrics: name -> (value of a run, digits, the settings it is averaged over)
     :param titles: variant -> the name to print
     :param twins: best-response variant -> its independent twin: a second table pairs each with its twin
-    :param also: variant -> a second reference it is paired with too (:func:`paired_section`)
+    :param also: variant -> other references it is paired with too (:func:`paired_section`)
     """
     titles = titles or {}
     ref = titles.get(reference, reference)

@@ -38,6 +38,7 @@ from sb3_br.zoo.lab.study_report import (
     paired_report,
     random_baselines,
     settings_without_success_flag,
+    study_second_references,
     study_table,
     study_teams_report,
 )
@@ -436,10 +437,13 @@ def write_trap_report(study: Study, specs: list[RunSpec], records: dict[int, Any
     twins = twin_references([(v.name, v.column.algo) for v in study.variants], {v.name for v in study.variants})
     metrics = {"global basin": (in_basin, 2), **SUMMARY_METRICS}
     names = [v.name for v in study.variants]
+    also = study_second_references(study)
     if twins:
         reference = next(iter(twins.values()))
-        text.append(paired_section(list(runs.values()), reference, [n for n in names if n in twins or n == reference],
+        shown = [n for n in names if n in twins or n == reference or n in also]
+        text.append(paired_section(list(runs.values()), reference, shown,
                                    [s.name for s in study.settings], metrics=metrics,
-                                   titles=dict(titles), reference_of={k: v for k, v in twins.items() if v != reference}))
+                                   titles=dict(titles), reference_of={k: v for k, v in twins.items() if v != reference},
+                                   also=also))
     table = write_text(out / f"{study.name}.md", "\n".join(text))
     return {"table": table, **figures}

@@ -95,7 +95,7 @@ class StudyVariant:
     where: str = "variants"
     base: str = ""  # the column label it varies ('algo'), e.g. br_td3-d
     paired_with: str = ""  # the variant its paired comparison subtracts ('' : the study's reference)
-    also_paired_with: str = ""  # a second variant it is compared with too ('': none)
+    also_paired_with: tuple[str, ...] = ()  # other variants it is compared with too (none by default)
 
 
 @dataclass
@@ -228,12 +228,14 @@ def load_study(path: str | pathlib.Path) -> Study:
         paired_with = entry.get("paired_with", "")
         if not isinstance(paired_with, str) or paired_with == variant_name:
             raise ZooError(f"{at}: 'paired_with' must name another variant, got {paired_with!r}")
-        also = entry.get("also_paired_with", "")
-        if not isinstance(also, str) or also == variant_name:
-            raise ZooError(f"{at}: 'also_paired_with' must name another variant, got {also!r}")
+        also = entry.get("also_paired_with", [])
+        also = [also] if isinstance(also, str) else also
+        if not isinstance(also, list) or not all(isinstance(a, str) and a != variant_name for a in also):
+            raise ZooError(f"{at}: 'also_paired_with' must name another variant, or a list of them, "
+                           f"got {entry.get('also_paired_with')!r}")
         variants.append(StudyVariant(variant_name, Column(variant_name, base.algo, title, dict(base.params)),
                                      hyperparams, _mapping(entry, "env_kwargs", at),
-                                     _mapping(entry, "eval_env_kwargs", at), at, base.label, paired_with, also))
+                                     _mapping(entry, "eval_env_kwargs", at), at, base.label, paired_with, tuple(also)))
     for kind, names in (("settings", [s.name for s in settings]), ("variants", [v.name for v in variants])):
         twice = sorted({n for n in names if names.count(n) > 1})
         if twice:
@@ -246,12 +248,13 @@ def load_study(path: str | pathlib.Path) -> Study:
         if v.paired_with and v.paired_with not in names:
             raise ZooError(f"{v.where}: 'paired_with' must name one of the variants ({', '.join(names)}), "
                            f"got {v.paired_with!r}")
-        if v.also_paired_with and v.also_paired_with not in names:
-            raise ZooError(f"{v.where}: 'also_paired_with' must name one of the variants ({', '.join(names)}), "
-                           f"got {v.also_paired_with!r}")
-        if v.also_paired_with and v.also_paired_with in (reference, v.paired_with):
-            raise ZooError(f"{v.where}: 'also_paired_with': {v.also_paired_with!r} is its reference already; "
-                           "name another variant")
+        for other in v.also_paired_with:
+            if other not in names:
+                raise ZooError(f"{v.where}: 'also_paired_with' must name one of the variants ({', '.join(names)}), "
+                               f"got {other!r}")
+            if other == (v.paired_with or reference):
+                raise ZooError(f"{v.where}: 'also_paired_with': {other!r} is its reference already; "
+                               "name another variant")
         if v.paired_with and v.name == reference:
             raise ZooError(f"{v.where}: 'paired_with': the study's reference is compared with nothing; "
                            "drop the key or choose another reference")

@@ -142,8 +142,8 @@ def study_twins(study: Study) -> dict[str, str]:
     return independent_twins([(v.name, v.column.algo) for v in study.variants])
 
 
-def study_second_references(study: Study) -> dict[str, str]:
-    """Variant -> the second reference its ``also_paired_with`` names (the variants that have one)."""
+def study_second_references(study: Study) -> dict[str, tuple[str, ...]]:
+    """Variant -> the other references its ``also_paired_with`` names (the variants that have any)."""
     return {v.name: v.also_paired_with for v in study.variants if v.also_paired_with}
 
 
