@@ -17,6 +17,9 @@ reference: br_td3-d
 eval_episodes: 50
 eval_worlds: 50
 final_eval_episodes: 200
+# Its br_td3-d and itd3 cells are the benchmark's Collection3 rows on seeds 0-7: an identical run made
+# with today's numerics fingerprint is copied, not trained again.
+reuse: [../docs/results/benchmark]
 settings:
   - {name: collection3, env: Collection3-v0}
 variants:

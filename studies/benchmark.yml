@@ -1,4 +1,4 @@
-# The benchmark: all 8 algorithms on six cooperative settings (three particle/mpe2 worlds, three VMAS), 8 seeds each, the same budget
+# The benchmark: the 8 off-policy algorithms and 3 on-policy baselines on six cooperative settings (three particle/mpe2 worlds, three VMAS), 8 seeds each, the same budget
 # for every algorithm and the hyperparameters of the zoo configs (zoo_configs/{algo}.yml, entries
 # EasyCollection-v0, Collection3-v0 and SimpleSpread-v3: the same learner settings in every file).
 # The report is rliable's (interquartile mean with stratified-bootstrap intervals, performance
@@ -45,3 +45,10 @@ variants:
   - {name: masac, algo: masac}
   - {name: itd3, algo: itd3}
   - {name: isac, algo: isac}
+  # The on-policy baselines users run instead: one PPO per agent, MAPPO's centralized value, and SB3's own PPO
+  # on SuperSuit copies with its parameters shared (zoo_configs/{ippo,mappo,ppo_supersuit}.yml: the learner
+  # settings of MAPPO's -optimize search per setting, docs/modules/mappo.md). Each is paired with br-TD3-d
+  # and with ISAC, the off-policy row ahead of br-TD3-d by the most over the six settings.
+  - {name: ippo, algo: ippo, also_paired_with: isac}
+  - {name: mappo, algo: mappo, also_paired_with: isac}
+  - {name: ppo_supersuit, algo: ppo_supersuit, also_paired_with: isac}
