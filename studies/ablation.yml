@@ -4,9 +4,9 @@
 # with br_td3-d seed by seed (the report's paired section).
 #
 #   sb3-br study --config studies/ablation.yml --records docs/results/ablation --n-jobs 2
-# Rows of br_td3 that mean the paper's method name `br_anchor: 0, br_leader_gradient: true`: the zoo's
-# cooperative br_td3 entries train the anchored best response by default (docs/results_studies.md,
-# "Which best response the zoo trains"); a record leaves paper-valued options out of its settings.
+# Rows of br_td3 that mean the paper's method name `br_anchor: 0, br_leader_gradient: true`, so that they
+# stay the paper's whatever the zoo's entries default to (docs/results_studies.md, "Which best response
+# the zoo trains"); a record leaves paper-valued options out of its settings.
 name: ablation
 report: table
 seeds: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9]

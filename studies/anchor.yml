@@ -9,9 +9,9 @@
 # settings and on br-SAC-d) is added once stage 1 decides.
 #
 #   sb3-br study --config studies/anchor.yml --records docs/results/anchor --n-jobs 2
-# Rows of br_td3 that mean the paper's method name `br_anchor: 0, br_leader_gradient: true`: the zoo's
-# cooperative br_td3 entries train the anchored best response by default (docs/results_studies.md,
-# "Which best response the zoo trains"); a record leaves paper-valued options out of its settings.
+# Rows of br_td3 that mean the paper's method name `br_anchor: 0, br_leader_gradient: true`, so that they
+# stay the paper's whatever the zoo's entries default to (docs/results_studies.md, "Which best response
+# the zoo trains"); a record leaves paper-valued options out of its settings.
 name: anchor
 report: table
 seeds: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9]

@@ -5,9 +5,9 @@
 # team's final return, mean and 95% interval over seeds.
 #
 #   sb3-br study --config studies/consensus.yml --records docs/results/consensus --n-jobs 2
-# Rows of br_td3 that mean the paper's method name `br_anchor: 0, br_leader_gradient: true`: the zoo's
-# cooperative br_td3 entries train the anchored best response by default (docs/results_studies.md,
-# "Which best response the zoo trains"); a record leaves paper-valued options out of its settings.
+# Rows of br_td3 that mean the paper's method name `br_anchor: 0, br_leader_gradient: true`, so that they
+# stay the paper's whatever the zoo's entries default to (docs/results_studies.md, "Which best response
+# the zoo trains"); a record leaves paper-valued options out of its settings.
 name: consensus
 report: teams
 seeds: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9]

@@ -6,9 +6,9 @@
 # (br-TD3 only; 'paper_min' is Eq. 14 as printed), Gaussian exploration noise 0.1.
 #
 #   sb3-br study --config studies/sensitivity.yml --records docs/results/sensitivity --n-jobs 2
-# Rows of br_td3 that mean the paper's method name `br_anchor: 0, br_leader_gradient: true`: the zoo's
-# cooperative br_td3 entries train the anchored best response by default (docs/results_studies.md,
-# "Which best response the zoo trains"); a record leaves paper-valued options out of its settings.
+# Rows of br_td3 that mean the paper's method name `br_anchor: 0, br_leader_gradient: true`, so that they
+# stay the paper's whatever the zoo's entries default to (docs/results_studies.md, "Which best response
+# the zoo trains"); a record leaves paper-valued options out of its settings.
 name: sensitivity
 description: >-
   Each variant changes one setting of the static-goal protocol; the first row of each algorithm is

@@ -23,9 +23,8 @@ INTERVAL = re.compile(rf"({NUMBER}) \[({NUMBER}), ({NUMBER})\]")
 
 # Figures the prose quotes as superseded, each said so in its sentence: they are no longer in a report.
 SUPERSEDED = {
-    "−4.27 [−8.40, −0.29]": "br-TD3-n on the easy preset under the plain percentile interval",
-    "−0.096 [−0.189, −0.010]": "the anchored br-TD3's easy-preset success under the plain percentile interval",
     "+0.012 [+0.004, +0.021]": "the ablation's native-critic AUC success at 6 of its 10 seeds",
+    "−4.27 [−10.44, +1.94]": "br-TD3-n on the easy preset against br-TD3-d's early records, before they were retrained",
 }
 
 

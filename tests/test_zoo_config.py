@@ -258,30 +258,27 @@ def test_every_shipped_entry_is_within_the_ranges(algo):
             load_run_config(algo, env_key)  # validates every key of the entry, and of the default it extends
 
 
-# The entries where br-TD3 defaults to the anchored best response without the leader gradient
-# (docs/results_studies.md, "Which best response the zoo trains"); everywhere else the paper's method.
-ANCHORED_ENTRIES = ["EasyCollection-v0", "Collection3-v0", "SimpleSpread-v3", "VmasNavigation-v0", "VmasBalance-v0",
-                    "VmasTransport-v0", "VmasGiveWay-v0"]
-PAPER_ENTRIES = ["CooperativeCollection-v0", "CooperativeCollectionStatic-v0", "CooperativeNavigation-v0",
-                 "SimpleAdversary-v3", "SimpleTag-v3"]
+# Every shipped entry trains the paper's best response (docs/results_studies.md, "Which best response the
+# zoo trains": the anchored one did not meet the anchor studies' rule); the games name it explicitly.
+BR_ENTRIES = ["EasyCollection-v0", "Collection3-v0", "SimpleSpread-v3", "VmasNavigation-v0", "VmasBalance-v0",
+              "VmasTransport-v0", "VmasGiveWay-v0", "CooperativeCollection-v0", "CooperativeCollectionStatic-v0",
+              "CooperativeNavigation-v0", "SimpleAdversary-v3", "SimpleTag-v3", "DifferentialGame-v0",
+              "CoordinationTrap-v0"]
 
 
-@pytest.mark.parametrize("env_key", ANCHORED_ENTRIES + PAPER_ENTRIES)
-def test_br_td3_entries_anchor_the_best_response_only_in_the_benchmark_settings(env_key):
-    """br_td3's cooperative benchmark entries (and the VMAS ones, which share their learner settings)
-    train λ = 100 with the leader gradient off; the paper's protocol (Table 1), the default entry and
-    the competitive worlds keep the paper's method, and br_sac keeps it everywhere."""
-    anchored = env_key in ANCHORED_ENTRIES
-    hp = load_run_config("br_td3", env_key).hyperparams
-    assert (hp.get("br_anchor"), hp.get("br_leader_gradient")) == ((100, False) if anchored else (None, None))
-    assert "br_anchor" not in load_run_config("br_sac", env_key).hyperparams
-    assert "br_leader_gradient" not in load_run_config("br_sac", env_key).hyperparams
+@pytest.mark.parametrize("env_key", BR_ENTRIES)
+def test_br_entries_train_the_papers_best_response(env_key):
+    """No br_td3 or br_sac entry anchors the best response or turns the leader gradient off: both keep
+    their Python defaults (br_anchor 0, br_leader_gradient true) wherever an entry names them."""
+    for algo in ("br_td3", "br_sac"):
+        hp = load_run_config(algo, env_key).hyperparams
+        assert hp.get("br_anchor", 0) == 0 and hp.get("br_leader_gradient", True) is True, (algo, env_key)
 
 
-def test_the_anchored_entry_reaches_every_learner():
-    """``sb3-br train --algo br_td3 --env Collection3-v0`` builds learners with the entry's options,
-    and ``-params`` gives the paper's method back."""
-    for overrides, expected in (({}, (100, False)), ({"br_anchor": 0, "br_leader_gradient": True}, (0, True))):
+def test_the_entry_and_params_reach_every_learner():
+    """``sb3-br train --algo br_td3 --env Collection3-v0`` builds learners with the paper's method, and
+    ``-params br_anchor:100 br_leader_gradient:False`` gives every one of them the anchored one."""
+    for overrides, expected in (({}, (0.0, True)), ({"br_anchor": 100, "br_leader_gradient": False}, (100, False))):
         cfg = load_run_config("br_td3", "Collection3-v0", hyperparams={"n_envs": 2, **overrides})
         train, _, _ = make_envs(cfg, seed=0)
         model = make_model(cfg, train, seed=0, verbose=0, device="cpu")

@@ -56,11 +56,11 @@ default:
 # Every algorithm's file holds the same learner settings for them (an update round every 8
 # transitions summed over the worlds, i.e. one per joint step of 8 worlds, with 4 gradient steps:
 # half a gradient step per transition, 100 times the protocol's rate); only each algorithm's own
-# keys differ (exploration noise for deterministic actors, ent_coef for SAC-style ones, br_mode;
-# here also br_anchor: 100 and br_leader_gradient: false, the anchored best response without the
-# leader gradient: docs/algorithms.md, "Anchored best response"; docs/deviations.md, Eq. 18 and step
-# 6; chosen by the anchor studies, docs/results_studies.md. The paper's method, and the Python
-# default: br_anchor: 0, br_leader_gradient: true).
+# keys differ (exploration noise for deterministic actors, ent_coef for SAC-style ones, br_mode).
+# br-TD3 trains the paper's best response here as everywhere (br_anchor: 0, br_leader_gradient: true,
+# the Python defaults): the anchored one (docs/algorithms.md, "Anchored best response") did not meet
+# the anchor studies' rule once their reference rows were trained again (docs/results_studies.md,
+# "Which best response the zoo trains"); `-params br_anchor:100 br_leader_gradient:False` trains it.
 # One greedy evaluation of 10 episodes on one world every `eval_every_episodes` episodes.
 
 # The easy preset of sb3_br/presets.py (EASY_WORLD, EASY_N_ENVS, EASY_LEARNER): two agents, a fixed
@@ -94,9 +94,6 @@ EasyCollection-v0:
   noise_std: 0.3
   # The column (br_td3-d / br_td3-n) sets br_mode; dyadic (Eq. 18) when trained by name.
   br_mode: dyadic
-  # The anchored best response the studies chose (see the benchmark settings' header above).
-  br_anchor: 100
-  br_leader_gradient: false
 
 # Three agents, a static goal layout drawn from each run's seed, goal radius 0.1 in a 0.5 arena,
 # 100-step episodes; 30,000 timesteps, 15 evaluations. When the setting was chosen (seed 0, the final
@@ -129,9 +126,6 @@ Collection3-v0:
   noise_std: 0.1
   # The column (br_td3-d / br_td3-n) sets br_mode; dyadic (Eq. 18) when trained by name.
   br_mode: dyadic
-  # The anchored best response the studies chose (see the benchmark settings' header above).
-  br_anchor: 100
-  br_leader_gradient: false
 
 # mpe2's simple_spread_v3 (3 agents, 3 landmarks, 25-step episodes, local_ratio 0.5) with continuous
 # actions; no success flag: the benchmark ranks it on the normalized return. 25,000 timesteps, 25 evaluations.
@@ -158,9 +152,6 @@ SimpleSpread-v3:
   noise_std: 0.1
   # The column (br_td3-d / br_td3-n) sets br_mode; dyadic (Eq. 18) when trained by name.
   br_mode: dyadic
-  # The anchored best response the studies chose (see the benchmark settings' header above).
-  br_anchor: 100
-  br_leader_gradient: false
 
 # mpe2's competitive worlds with continuous actions (studies/competitive.yml), the same learner
 # settings as SimpleSpread-v3 but on one world; no success flag. simple_adversary_v3 (N=2): one adversary
@@ -261,9 +252,6 @@ VmasNavigation-v0: &vmas
   noise_type: normal
   noise_std: 0.461382832770177
   br_mode: dyadic
-  # The anchored best response the studies chose (see the benchmark settings' header above).
-  br_anchor: 100
-  br_leader_gradient: false
 
 # Three agents carry a package (mass 5) on a line to its goal; it must not fall.
 VmasBalance-v0:
@@ -293,8 +281,8 @@ VmasGiveWay-v0:
 # max-of-two-quadratics payoff, a wide hill (local peak 0) and a narrow one (global peak 10), that
 # pulls independent learners to the wide hill (relative overgeneralization). Every algorithm's file
 # holds the same learner settings for them; only each algorithm's own keys differ (exploration
-# noise, br_mode, and here br_anchor: 0 and br_leader_gradient: true: the paper's best response
-# rather than the zoo's anchored one).
+# noise, br_mode, and here br_anchor: 0 and br_leader_gradient: true: the paper's best response,
+# named so that the question these games ask stays with the paper's method).
 #
 # DifferentialGame-v0: one-step games on 64 batched worlds (64 episodes per joint step). 2,048
 # uniform warm-up actions (32 joint steps) cover the action box, about 80 of them in the global
@@ -329,9 +317,8 @@ DifferentialGame-v0:
   noise_std: 0.1
   # The column (br_td3-d / br_td3-n) sets br_mode; dyadic (Eq. 18) when trained by name.
   br_mode: dyadic
-  # The paper's best response (Eq. 18 with the leader gradient, the Python defaults), not the zoo's
-  # anchored one (br_anchor: 100, br_leader_gradient: false) of the benchmark's entries: on these
-  # games the question is whether modelling the teammate finds the narrow peak.
+  # The paper's best response (Eq. 18 with the leader gradient, the Python defaults): on these games
+  # the question is whether modelling the teammate finds the narrow peak.
   br_anchor: 0
   br_leader_gradient: true
 
@@ -365,8 +352,7 @@ CoordinationTrap-v0:
   noise_std: 0.1
   # The column (br_td3-d / br_td3-n) sets br_mode; dyadic (Eq. 18) when trained by name.
   br_mode: dyadic
-  # The paper's best response (Eq. 18 with the leader gradient, the Python defaults), not the zoo's
-  # anchored one (br_anchor: 100, br_leader_gradient: false) of the benchmark's entries: on these
-  # games the question is whether modelling the teammate finds the narrow peak.
+  # The paper's best response (Eq. 18 with the leader gradient, the Python defaults): on these games
+  # the question is whether modelling the teammate finds the narrow peak.
   br_anchor: 0
   br_leader_gradient: true

@@ -74,9 +74,9 @@ def resolve_column(label: str) -> Column:
 
 
 # The best-response options whose Python defaults are the paper's method (docs/algorithms.md,
-# "Anchored best response"). The zoo's cooperative br_td3 entries set other values, so a study row that
-# means the paper's method names these values; a run that names them is the run that left them out,
-# and the records made before they were named keep matching.
+# "Anchored best response"). A study row that means the paper's method names these values, whatever the
+# zoo's entries default to; a run that names them is the run that left them out, and the records made
+# before they were named keep matching.
 PAPER_BR_OPTIONS: dict[str, Any] = {"br_anchor": 0, "br_leader_gradient": True, "br_target": "br", "br_search": 0,
                                      "leader_search": 0}
 
