@@ -294,6 +294,7 @@ TRAP_SETTINGS = ["DifferentialGame-v0", "CoordinationTrap-v0"]
 @pytest.mark.parametrize("algo", ["ippo", "mappo", "ppo_supersuit"])
 def test_every_benchmark_setting_has_an_entry_with_the_off_policy_budget(algo):
     from sb3_br.zoo.config import load_run_config
+    from sb3_br.zoo.exp_manager import whole_rollouts
     from sb3_br.zoo.hyperparams_opt import ppo_n_steps_choices
 
     studies = pathlib.Path(__file__).resolve().parents[1] / "studies"
@@ -304,7 +305,9 @@ def test_every_benchmark_setting_has_an_entry_with_the_off_policy_budget(algo):
         for key in ("n_timesteps", "env_kwargs", "eval_every_episodes", "eval_episodes", "eval_worlds"):
             assert mine.hyperparams.get(key) == theirs.hyperparams.get(key), (env_key, key)
         rollout = mine.hyperparams["n_steps"] * mine.n_envs
-        assert mine.env_id == theirs.env_id and mine.n_timesteps % rollout == 0  # whole rollouts: no step more
+        trained = whole_rollouts(mine.n_timesteps, mine.hyperparams["n_steps"], mine.n_envs)
+        assert mine.env_id == theirs.env_id
+        assert mine.n_timesteps - rollout < trained <= mine.n_timesteps and trained % rollout == 0  # no step more
         assert mine.n_timesteps >= 4 * rollout and min(ppo_n_steps_choices(mine.hyperparams)) * mine.n_envs <= rollout
     served_by_default = "CooperativeNavigation-v0"  # an env id without an entry of its own
     assert load_run_config(algo, served_by_default).n_timesteps == load_run_config("itd3", served_by_default).n_timesteps
@@ -386,3 +389,17 @@ def test_an_off_policy_team_refuses_ppos_value_key_naming_its_own():
         ITD3("MlpPolicy", collection(n_envs=2), policy_kwargs={"net_arch": {"pi": [32], "vf": [32]}})
     with pytest.raises(ValueError, match=r"IPPO, agent 'agent_0'.*dict\(pi=\[\.\.\.\], vf=\[\.\.\.\]\) \(actor, value"):
         IPPO("MlpPolicy", collection(n_envs=2), policy_kwargs={"net_arch": {"pi": [32], "qf": [32]}})
+
+
+def test_the_zoo_trains_on_policy_teams_in_whole_rollouts_within_the_budget(tmp_path, capsys):
+    """30,000 timesteps in rollouts of 512 steps on 8 worlds: 7 rollouts (28,672), not SB3's 8 (32,768)."""
+    from sb3_br.zoo.exp_manager import whole_rollouts
+
+    assert whole_rollouts(30000, 512, 8) == 28672 and whole_rollouts(8000, 125, 8) == 8000
+    assert whole_rollouts(100, 512, 8) == 4096  # at least one rollout
+    from sb3_br.zoo.cli import main
+
+    main(["train", "--algo", "ippo", "--env", "EasyCollection-v0", "-n", "300", "-f", str(tmp_path), "--seed", "0",
+          "-params", "n_steps:16", "n_envs:2", "batch_size:16", "--eval-freq", "-1"])
+    out = capsys.readouterr().out
+    assert "ippo trains 288 of the 300 timesteps: whole rollouts only" in out

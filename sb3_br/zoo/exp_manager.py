@@ -126,6 +126,16 @@ def eval_schedule(cfg: RunConfig, opts: TrainOptions) -> EvalSchedule:
     return EvalSchedule(int(freq), int(every), episodes, worlds, final)
 
 
+def whole_rollouts(n_timesteps: int, n_steps: int, n_envs: int) -> int:
+    """The largest number of timesteps, at most ``n_timesteps``, that on-policy learners train in whole
+    rollouts of ``n_steps`` joint steps on ``n_envs`` worlds (at least one rollout). SB3's ``learn``
+    finishes the rollout it is in, which would train the on-policy rows of a table on more transitions
+    than the off-policy rows beside them (up to a quarter more where a search drew a long rollout); the
+    zoo stops at the budget instead."""
+    rollout = max(n_steps, 1) * max(n_envs, 1)
+    return max(n_timesteps // rollout, 1) * rollout
+
+
 def evaluation_shortfall(n_timesteps: int, n_envs: int, schedule: EvalSchedule, episode_length: int | None) -> str | None:
     """Why a run of ``n_timesteps`` on ``n_envs`` worlds ends before its first evaluation (so that it
     writes no ``evaluations.npz``), in words; ``None`` when one falls due (or evaluation is off).
@@ -298,8 +308,14 @@ class ExperimentManager:
             kwargs["log_interval"] = self.opts.log_interval or None
         if self.opts.trained_agent:
             kwargs["reset_num_timesteps"] = False  # n_timesteps more, counted on from the saved team's
+        n_timesteps = self.cfg.n_timesteps
+        if self.cfg.algo in ON_POLICY:
+            n_timesteps = whole_rollouts(n_timesteps, int(self.cfg.hyperparams.get("n_steps", 2048)), self.cfg.n_envs)
+            if n_timesteps != self.cfg.n_timesteps:
+                print(f"{self.cfg.algo} trains {n_timesteps:,} of the {self.cfg.n_timesteps:,} timesteps: whole rollouts "
+                      "only (SB3's PPO would finish one more and pass the budget)")
         try:
-            model.learn(self.cfg.n_timesteps, callback=callbacks, **kwargs)
+            model.learn(n_timesteps, callback=callbacks, **kwargs)
         except KeyboardInterrupt:
             print("Interrupted: saving the model as it is.")
         if eval_callback is not None and self.schedule.final_eval_episodes > 0:
