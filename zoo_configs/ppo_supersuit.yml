@@ -4,14 +4,13 @@
 # Top keys are env ids; `default` serves any env id without its own entry (see zoo_configs/itd3.yml for
 # config variants). Every entry has the interaction budget (`n_timesteps`), the worlds and the evaluation
 # of the off-policy files' entry of the same name (zoo_configs/itd3.yml); the learner keys are SB3 PPO's,
-# the same in ippo.yml, mappo.yml and ppo_supersuit.yml. They are a starting point, chosen by hand on the
-# easy preset (sb3_br/presets.py, EASY_ONPOLICY): rollouts of 125 steps per world on 8 worlds (1,000
-# transitions per update, a whole number of rollouts in every budget below), minibatches of 250, 10
-# epochs, learning rate 1e-3, entropy coefficient 0.01 and (64, 64) layers; an
-# `-optimize` search per setting (sb3_br/zoo/hyperparams_opt.py, sample_ppo_params: rl-zoo's space) is
-# what the benchmark's rows should use:
-#
-#   sb3-br train --algo mappo --env Collection3-v0 -optimize --n-trials 50 --storage docs/results/tuning/mappo.log
+# the same in ippo.yml, mappo.yml and ppo_supersuit.yml. The benchmark's six entries (EasyCollection-v0,
+# Collection3-v0, SimpleSpread-v3 and the three VMAS ones) take the best trial of MAPPO's -optimize search
+# of that setting (12 trials, seed 0; docs/modules/mappo.md, "Settings chosen by a search"), written by
+# tools/ppo_search_entries.py from the journals in docs/results/tuning/. The other entries keep a
+# starting point chosen by hand on the easy preset (sb3_br/presets.py, EASY_ONPOLICY): rollouts of 125
+# steps per world on 8 worlds, minibatches of 250, 10 epochs, learning rate 1e-3, entropy coefficient
+# 0.01 and (64, 64) layers.
 #
 # `n_envs` is the number of SuperSuit copies of one world (`concat_vec_envs_v1`); PPO's rollout holds
 # n_steps x n_envs x N agent rows. `n_timesteps` counts joint steps times worlds, as every algorithm's file
@@ -56,7 +55,7 @@ default:
 
 # ---------------------------------------------------------------------------------------------
 # The benchmark's settings (studies/benchmark.yml): the envs, budgets and evaluations of itd3.yml's
-# entries of the same names; 8 worlds, rollouts of 125 steps per world.
+# entries of the same names, on 8 worlds; the learner keys: MAPPO's search of each setting (header).
 EasyCollection-v0:
   env_id: CooperativeCollection-v0
   n_timesteps: 20000
@@ -71,15 +70,18 @@ EasyCollection-v0:
     max_cycles: 50
   eval_every_episodes: 20
   eval_episodes: 10
-  n_steps: 125
-  batch_size: 250
-  n_epochs: 10
-  gamma: 0.98
-  gae_lambda: 0.95
-  learning_rate: 0.001
-  clip_range: 0.2
-  ent_coef: 0.01
-  policy_kwargs: "dict(net_arch=[64, 64])"
+  # MAPPO's -optimize search, trial 10 (team reward -35.7), docs/results/tuning/mappo_easycollection.log
+  n_steps: 16
+  batch_size: 16
+  n_epochs: 20
+  gamma: 0.995
+  gae_lambda: 0.8
+  learning_rate: 0.0005347404705732034
+  clip_range: 0.3
+  ent_coef: 0.054348285782424066
+  vf_coef: 0.8899259868187329
+  max_grad_norm: 0.5
+  policy_kwargs: "dict(net_arch=dict(pi=[64, 64], vf=[64, 64]), activation_fn=nn.ReLU)"
 
 Collection3-v0:
   env_id: CooperativeCollection-v0
@@ -94,15 +96,18 @@ Collection3-v0:
     max_cycles: 100
   eval_every_episodes: 20
   eval_episodes: 10
-  n_steps: 125
-  batch_size: 250
-  n_epochs: 10
-  gamma: 0.95
-  gae_lambda: 0.95
-  learning_rate: 0.001
+  # MAPPO's -optimize search, trial 1 (team reward -107), docs/results/tuning/mappo_collection3.log
+  n_steps: 128
+  batch_size: 32
+  n_epochs: 20
+  gamma: 0.995
+  gae_lambda: 0.92
+  learning_rate: 0.00025465581928924377
   clip_range: 0.2
-  ent_coef: 0.01
-  policy_kwargs: "dict(net_arch=[64, 64])"
+  ent_coef: 0.06875869371688074
+  vf_coef: 0.020107546187493552
+  max_grad_norm: 0.5
+  policy_kwargs: "dict(net_arch=dict(pi=[64, 64], vf=[64, 64]), activation_fn=nn.ReLU)"
 
 SimpleSpread-v3:
   env_id: "mpe2:simple_spread_v3"
@@ -113,17 +118,20 @@ SimpleSpread-v3:
     max_cycles: 25
   eval_every_episodes: 40
   eval_episodes: 10
-  n_steps: 125
-  batch_size: 250
-  n_epochs: 10
-  gamma: 0.95
-  gae_lambda: 0.95
-  learning_rate: 0.001
-  clip_range: 0.2
-  ent_coef: 0.01
-  policy_kwargs: "dict(net_arch=[64, 64])"
+  # MAPPO's -optimize search, trial 9 (team reward -16.3), docs/results/tuning/mappo_simplespread.log
+  n_steps: 256
+  batch_size: 256
+  n_epochs: 5
+  gamma: 0.9
+  gae_lambda: 0.9
+  learning_rate: 0.0011127797551166716
+  clip_range: 0.1
+  ent_coef: 3.7441782229193666e-07
+  vf_coef: 0.4256151865475445
+  max_grad_norm: 0.7
+  policy_kwargs: "dict(net_arch=dict(pi=[64, 64], vf=[64, 64]), activation_fn=nn.ReLU)"
 
-# VMAS scenarios (docs/guides/vmas.md): 8,000 timesteps as itd3.yml's (1,000 joint steps of 8 worlds): 8 updates.
+# VMAS scenarios (docs/guides/vmas.md): 8,000 timesteps as itd3.yml's (1,000 joint steps of 8 worlds).
 VmasNavigation-v0: &vmas
   env_id: "vmas:navigation"
   n_timesteps: 8000
@@ -135,15 +143,18 @@ VmasNavigation-v0: &vmas
   eval_every_episodes: 20
   eval_episodes: 10
   eval_worlds: 10
-  n_steps: 125
-  batch_size: 250
-  n_epochs: 10
-  gamma: 0.95
+  # MAPPO's -optimize search, trial 4 (team reward 1.77), docs/results/tuning/mappo_vmasnavigation.log
+  n_steps: 16
+  batch_size: 16
+  n_epochs: 5
+  gamma: 0.99
   gae_lambda: 0.95
-  learning_rate: 0.001
-  clip_range: 0.2
-  ent_coef: 0.01
-  policy_kwargs: "dict(net_arch=[64, 64])"
+  learning_rate: 0.00040713424490648476
+  clip_range: 0.1
+  ent_coef: 0.01891032754393221
+  vf_coef: 0.2074700754411094
+  max_grad_norm: 0.3
+  policy_kwargs: "dict(net_arch=dict(pi=[64, 64], vf=[64, 64]), activation_fn=nn.Tanh)"
 
 VmasBalance-v0:
   <<: *vmas
@@ -151,6 +162,18 @@ VmasBalance-v0:
   env_kwargs:
     n_agents: 3
     max_cycles: 100
+  # MAPPO's -optimize search, trial 4 (team reward 0.0474), docs/results/tuning/mappo_vmasbalance.log
+  n_steps: 16
+  batch_size: 16
+  n_epochs: 5
+  gamma: 0.99
+  gae_lambda: 0.95
+  learning_rate: 0.00040713424490648476
+  clip_range: 0.1
+  ent_coef: 0.01891032754393221
+  vf_coef: 0.2074700754411094
+  max_grad_norm: 0.3
+  policy_kwargs: "dict(net_arch=dict(pi=[64, 64], vf=[64, 64]), activation_fn=nn.Tanh)"
 
 VmasTransport-v0:
   <<: *vmas
@@ -164,6 +187,18 @@ VmasGiveWay-v0:
   env_id: "vmas:give_way"
   env_kwargs:
     max_cycles: 100
+  # MAPPO's -optimize search, trial 0 (team reward 3.58), docs/results/tuning/mappo_vmasgiveway.log
+  n_steps: 32
+  batch_size: 32
+  n_epochs: 5
+  gamma: 0.995
+  gae_lambda: 0.9
+  learning_rate: 0.008626905220714904
+  clip_range: 0.2
+  ent_coef: 0.003927443531634931
+  vf_coef: 0.2103825610738409
+  max_grad_norm: 0.5
+  policy_kwargs: "dict(net_arch=dict(pi=[64], vf=[64]), activation_fn=nn.Tanh)"
 
 # ---------------------------------------------------------------------------------------------
 # The coordination games (studies/trap.yml): the budgets, worlds and evaluations of itd3.yml's entries.
