@@ -249,16 +249,23 @@ def test_the_shipped_study_files_plan_every_cell():
     benchmark = load_study(ROOT / "studies" / "benchmark.yml")
     specs = plan_study(benchmark, opts)
     assert benchmark.report == "benchmark" and {s.seed for s in specs} == set(range(8))
-    # Every column but the on-policy ones, whose rows the benchmark has yet to run.
-    assert {v.column.label for v in benchmark.variants} == set(COLUMNS) - set(ON_POLICY)
+    # Every column: the off-policy ones and the on-policy baselines, each of these paired with ISAC too.
+    assert {v.column.label for v in benchmark.variants} == set(COLUMNS)
+    assert {v.name: v.also_paired_with for v in benchmark.variants if v.also_paired_with} == {
+        algo: ("isac",) for algo in ON_POLICY}
     assert len(COLUMNS) == len(ALGOS) + 2
     assert [s.env_key for s in benchmark.settings] == ["EasyCollection-v0", "Collection3-v0", "SimpleSpread-v3",
                                                        "VmasNavigation-v0", "VmasBalance-v0", "VmasGiveWay-v0"]
-    for setting in benchmark.settings:  # one budget for every algorithm, shared learner settings alike
+    for setting in benchmark.settings:  # one budget for every algorithm, shared learner settings in each family
         cfgs = [s.cfg for s in specs if s.setting == setting.name]
         assert len({c.n_timesteps for c in cfgs}) == 1 and len({c.n_envs for c in cfgs}) == 1
+        off = [c for c in cfgs if c.algo not in ON_POLICY]
         for key in ("learning_rate", "batch_size", "gradient_steps", "train_freq", "buffer_size", "gamma", "tau"):
-            assert len({json.dumps(c.hyperparams[key]) for c in cfgs}) == 1, (setting.name, key)
+            assert len({json.dumps(c.hyperparams[key]) for c in off}) == 1, (setting.name, key)
+        on = [c for c in cfgs if c.algo in ON_POLICY]  # MAPPO's search of the setting (tools/ppo_search_entries.py)
+        assert len(on) == 3 * 8
+        for key in ("learning_rate", "n_steps", "batch_size", "n_epochs", "gamma", "gae_lambda", "ent_coef"):
+            assert len({json.dumps(c.hyperparams[key]) for c in on}) == 1, (setting.name, key)
 
     ablation = load_study(ROOT / "studies" / "ablation.yml")
     assert [v.column.label for v in ablation.variants] == ["br_td3-d", "br_td3-d.no_native_critic",
