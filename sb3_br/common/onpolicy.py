@@ -26,8 +26,6 @@ the team façade's (:class:`~sb3_br.common.team.TeamAlgorithm`).
 
 from __future__ import annotations
 
-import time
-from collections import deque
 from collections.abc import Mapping
 from typing import Any, ClassVar, TypeVar
 
@@ -269,19 +267,7 @@ class OnPolicyTeam(TeamAlgorithm):
         self, total_timesteps: int, callback: MaybeCallback, reset_num_timesteps: bool, tb_log_name: str,
         progress_bar: bool,
     ) -> tuple[int, BaseCallback]:
-        total_timesteps = checks.check_positive_int("total_timesteps", total_timesteps, f"{type(self).__name__}.learn")
-        if self.env is None:
-            raise ValueError(f"{type(self).__name__} has no env: pass env= to load() or call set_env() first.")
-        self.start_time = time.time_ns()
-        if reset_num_timesteps:
-            self.num_timesteps = 0
-            self._episode_num = 0
-            self.n_success_episodes = 0
-            self.ep_info_buffer = deque(maxlen=self.stats_window_size)
-        else:
-            total_timesteps += self.num_timesteps
-        self._total_timesteps = total_timesteps
-        self._num_timesteps_at_start = self.num_timesteps
+        total_timesteps = self._start_counting(total_timesteps, reset_num_timesteps)
         if reset_num_timesteps or self._last_obs is None:
             seed, self._env_seed = self._env_seed, None  # seeded once per model (SB3)
             self._last_obs = self.env.reset(seed=seed)

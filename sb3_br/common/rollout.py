@@ -147,14 +147,10 @@ class TeamRollout:
         callback.init_callback(self)  # type: ignore[arg-type]
         return callback
 
-    def _setup_learn(
-        self,
-        total_timesteps: int,
-        callback: MaybeCallback,
-        reset_num_timesteps: bool,
-        tb_log_name: str,
-        progress_bar: bool,
-    ) -> tuple[int, BaseCallback]:
+    def _start_counting(self, total_timesteps: int, reset_num_timesteps: bool) -> int:
+        """The first part of SB3's ``_setup_learn``, shared by the off- and on-policy teams: check the
+        count and the env, start the clock, reset (or go on with) the counters; returns the total to
+        train to."""
         # SB3 does nothing, silently, for 0 or a negative count.
         total_timesteps = checks.check_positive_int("total_timesteps", total_timesteps, f"{type(self).__name__}.learn")
         if self.env is None:
@@ -169,6 +165,17 @@ class TeamRollout:
             total_timesteps += self.num_timesteps
         self._total_timesteps = total_timesteps
         self._num_timesteps_at_start = self.num_timesteps
+        return total_timesteps
+
+    def _setup_learn(
+        self,
+        total_timesteps: int,
+        callback: MaybeCallback,
+        reset_num_timesteps: bool,
+        tb_log_name: str,
+        progress_bar: bool,
+    ) -> tuple[int, BaseCallback]:
+        total_timesteps = self._start_counting(total_timesteps, reset_num_timesteps)
         if reset_num_timesteps or self._last_obs is None:
             # Seeded once per model (SB3): a later learn() goes on with the env's stream, new starts.
             seed, self._env_seed = self._env_seed, None
