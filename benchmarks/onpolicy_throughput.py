@@ -18,8 +18,6 @@ Usage: ``OMP_NUM_THREADS=1 python benchmarks/onpolicy_throughput.py [--repeats 3
 from __future__ import annotations
 
 import argparse
-import statistics
-import time
 from collections.abc import Callable
 from typing import Any
 
@@ -29,7 +27,7 @@ import torch as th
 from stable_baselines3 import PPO
 from stable_baselines3.common.vec_env import DummyVecEnv
 
-from sb3_br.common.measured import add_record_option, record_stdout
+from sb3_br.common.measured import add_record_option, interleaved_rates, record_stdout
 from sb3_br.zoo.config import load_run_config, make_envs, make_model
 
 SETTINGS = {"VmasNavigation-v0": 10, "Collection3-v0": 8}  # env key -> worlds
@@ -96,17 +94,6 @@ def sb3_run(env_key: str, n_envs: int, rollouts: int) -> Callable[[], int]:
     return timed(lambda n: model.learn(n, reset_num_timesteps=False, log_interval=None), frames, frames)
 
 
-def interleaved_rates(fns: dict[str, Callable[[], int]], repeats: int) -> dict[str, float]:
-    """Median frames/s of each ``fn``; every repeat runs each in turn (the load hits every row alike)."""
-    rates: dict[str, list[float]] = {name: [] for name in fns}
-    for _ in range(repeats):
-        for name, fn in fns.items():
-            start = time.perf_counter()
-            frames = fn()
-            rates[name].append(frames / (time.perf_counter() - start))
-    return {name: statistics.median(values) for name, values in rates.items()}
-
-
 def main() -> None:
     """Measure and print one table per setting."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -126,7 +113,7 @@ def main() -> None:
             except ImportError as exc:  # VMAS is an extra
                 print(f"\n{env_key}: skipped ({exc})")
                 continue
-            rates = interleaved_rates(runs, args.repeats)
+            rates = interleaved_rates(runs, args.repeats, warmup=False)
             base = next(iter(rates.values()))
             print(f"\n{env_key + f', 3 agents, {n_envs} worlds':<44}{'frames/s':>9}{'x SB3 PPO':>11}")
             for label, rate in rates.items():

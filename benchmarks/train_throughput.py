@@ -44,7 +44,7 @@ from sb3_br import BRSAC, BRTD3, MADDPG
 from sb3_br.common import compute
 from sb3_br.common.acting import Plans
 from sb3_br.common.evaluation import evaluate_team
-from sb3_br.common.measured import add_record_option, record_stdout
+from sb3_br.common.measured import add_record_option, interleaved_rates, record_stdout
 from sb3_br.common.vec_env import as_team_env
 
 OBS_DIM, ACT_DIM, N_AGENTS, BATCH = 14, 2, 3, 1024
@@ -150,19 +150,6 @@ def sb3_collection(steps: int) -> Callable[[], int]:
         return steps
 
     return run
-
-
-def interleaved_rates(fns: dict[str, Callable[[], int]], repeats: int) -> dict[str, float]:
-    """Median units/s of each ``fn`` (which returns the units it did); every repeat runs each in turn."""
-    for fn in fns.values():  # warm-up: allocator, optimizer state, kernels
-        fn()
-    rates: dict[str, list[float]] = {name: [] for name in fns}
-    for _ in range(repeats):
-        for name, fn in fns.items():
-            start = time.perf_counter()
-            units = fn()
-            rates[name].append(units / (time.perf_counter() - start))
-    return {name: statistics.median(values) for name, values in rates.items()}
 
 
 def team_grad_step(team_cls: type, steps: int, **kwargs: object) -> Callable[[], int]:

@@ -19,9 +19,10 @@ import io
 import os
 import pathlib
 import shlex
+import statistics
 import sys
 import time
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 
 from sb3_br.common.provenance import provenance, provenance_line
 from sb3_br.common.utils import atomic_write
@@ -88,3 +89,21 @@ def _program_argv() -> list[str]:
     spec = getattr(main, "__spec__", None)
     head = ["python", "-m", spec.name] if spec is not None and spec.name else ["python", os.path.relpath(sys.argv[0])]
     return head + sys.argv[1:]
+
+
+def interleaved_rates(fns: dict[str, Callable[[], int]], repeats: int, warmup: bool = True) -> dict[str, float]:
+    """Median units/s of each ``fn`` (which returns the units it did) over ``repeats``; every repeat runs
+    each in turn, so that the machine's load hits every row alike (the benchmarks' side-by-side rule).
+
+    :param warmup: run each ``fn`` once first, untimed (allocator, optimizer state, kernels)
+    """
+    if warmup:
+        for fn in fns.values():
+            fn()
+    rates: dict[str, list[float]] = {name: [] for name in fns}
+    for _ in range(repeats):
+        for name, fn in fns.items():
+            start = time.perf_counter()
+            units = fn()
+            rates[name].append(units / (time.perf_counter() - start))
+    return {name: statistics.median(values) for name, values in rates.items()}
