@@ -46,11 +46,11 @@ def run_grid(specs: list[RunSpec], n_jobs: int = 1, device: str = "auto", report
     records: dict[int, Record] = {}
     adopted = 0
     today = numerics_fingerprint() if retrain_other_fingerprint and not report_only else None
-    foreign: dict[int, Record] = {}  # another fingerprint's records, to be replaced by this machine's runs
+    foreign = 0  # cells whose record another fingerprint made: to be replaced by this machine's runs
     for i, spec in enumerate(specs):
         record = read_record(spec)
         if record is not None and today is not None and record.summary.fingerprint != today:
-            foreign[i] = record
+            foreign += 1
             continue
         if record is None and not report_only and read_done(spec) is not None:
             record, adopted = write_record(spec), adopted + 1
@@ -70,7 +70,7 @@ def run_grid(specs: list[RunSpec], n_jobs: int = 1, device: str = "auto", report
             where = f"on {min(n_jobs, max(len(pending), 1))} process(es)"
         print(f"{name}: {len(specs)} runs ({len(records)} finished, skipped; {len(pending)} to run {where}), "
               f"records {specs[0].records}{detail}" + (f"; {adopted} finished run folder(s) recorded" if adopted else "")
-              + (f"; {len(foreign)} of them to replace a record of another fingerprint" if foreign else ""))
+              + (f"; {foreign} of them to replace a record of another fingerprint" if foreign else ""))
         # The bar only where someone watches; a log file gets the one line per run below.
         bar = tqdm(total=len(specs), initial=len(records), desc=name, unit="run", disable=not sys.stderr.isatty())
         start = time.time()
