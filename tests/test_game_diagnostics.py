@@ -8,7 +8,7 @@ import torch as th
 from stable_baselines3.common.noise import NormalActionNoise
 
 import envs
-from sb3_br import BRTD3, ITD3, MADDPG
+from sb3_br import BRTD3, IPPO, ITD3, MADDPG
 from sb3_br.common.callbacks import TeamEvalCallback
 from sb3_br.common.game_diagnostics import KEYS, GameDiagnostics, failure_stage
 
@@ -109,3 +109,25 @@ def test_the_arrays_reach_evaluations_npz(tmp_path):
     with np.load(tmp_path / "evaluations.npz") as data:
         assert data["game_joint_action"].shape == (callback.n_evaluations, 2)
         assert len(data["timesteps"]) == callback.n_evaluations
+
+
+def test_an_on_policy_team_records_its_greedy_joint_action_only(tmp_path):
+    env = game()
+    team = IPPO("MlpPolicy", env, seed=0, n_steps=8, batch_size=32, n_epochs=1)
+    diag = GameDiagnostics.for_env(env, actions_only=True)
+    callback = TeamEvalCallback(game(2), callback_after_eval=diag, n_eval_episodes=2, eval_freq=4,
+                                log_path=tmp_path, verbose=0)
+    team.learn(256, callback=callback)
+    with np.load(tmp_path / "evaluations.npz") as data:
+        assert [k for k in data.files if k.startswith("game_")] == ["game_joint_action"]
+        joint = data["game_joint_action"]
+    assert joint.shape == (callback.n_evaluations, 2) and callback.n_evaluations >= 2
+    np.testing.assert_array_equal(joint, diag.evaluation_arrays()["game_joint_action"])
+    # Measured now (the policy has trained since the last evaluation): each agent's own PPO, deterministic at
+    # the constant observation, clipped to the box, times 10.
+    with th.no_grad():
+        greedy = [float(th.clamp(team.agents[name].policy._predict(th.zeros(1, 1), deterministic=True), -1, 1)) * 10
+                  for name in team.agent_names]
+    np.testing.assert_allclose(diag.greedy_actions()["game_joint_action"], greedy, rtol=1e-5)
+    # Training moved the policy between the evaluations, so the rows are measured, not copied.
+    assert not np.allclose(joint[0], joint[-1])

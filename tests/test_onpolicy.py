@@ -285,6 +285,18 @@ def test_supersuit_ppo_pads_agents_of_other_sizes_and_counts_episodes():
         SuperSuitPPO("MlpPolicy", collection(), **PPO_TINY)
 
 
+def test_supersuit_ppo_counts_the_successes_a_reset_info_would_overwrite():
+    # A game whose every joint action lies in the global basin: each one-step episode succeeds, and the
+    # env's reset info says success False, which SuperSuit merges over the finished episode's own info.
+    def game():
+        return envs.make("DifferentialGame-v0", centres=(-5.0, 0.0), widths=(1.0, 1000.0))
+
+    assert game().reset(seed=0)[1]["agent_0"] == {"success": False}
+    model = SuperSuitPPO("MlpPolicy", game, n_envs=2, seed=0, **PPO_TINY)
+    model.learn(16)
+    assert model._episode_num == 16 and model.n_success_episodes == 16
+
+
 # --------------------------------------------------------------------------- the zoo
 BENCHMARK_SETTINGS = ["EasyCollection-v0", "Collection3-v0", "SimpleSpread-v3", "VmasNavigation-v0", "VmasBalance-v0",
                       "VmasGiveWay-v0"]

@@ -29,6 +29,9 @@ run's last row. What is measured per agent i (the constant observation of the ga
 - ``game_leader_value``: the true Stackelberg value ``V(a_i) = max over a_-i of r`` at the argmax
   of the learner's own estimate of it on the grid (br-AC: ``Q(s, (a_i, π_br(s, a_i)))``; centralized:
   ``Q`` with the others at their greedy actions; independent: ``Q(s, a_i)``).
+
+An on-policy team (IPPO, MAPPO, SB3's PPO) keeps no replay buffer and its value function reads no
+action, so only ``game_joint_action`` is measured for it (``actions_only``): where it ends, not why.
 """
 
 from __future__ import annotations
@@ -70,30 +73,34 @@ class GameDiagnostics(BaseCallback):
     :param payoff: the game's payoff (:class:`envs.payoff.TwoQuadratics`, the env's ``payoff``)
     :param action_scale: the game's ``action_scale`` (a normalized action times it is played)
     :param grid: points of the own-action grid of the head and leader stages
+    :param actions_only: measure only ``game_joint_action``, from the team's ``predict_normalized`` (an
+        on-policy team: no replay buffer, no action-value critic)
     """
 
-    def __init__(self, payoff: Any, action_scale: float, grid: int = GRID, verbose: int = 0) -> None:
+    def __init__(self, payoff: Any, action_scale: float, grid: int = GRID, actions_only: bool = False,
+                 verbose: int = 0) -> None:
         super().__init__(verbose=verbose)
         self.payoff = payoff
         self.scale = float(action_scale)
         self.grid = int(grid)
+        self.actions_only = bool(actions_only)
         self.history: dict[str, list[np.ndarray]] = {key: [] for key in KEYS}
 
     @classmethod
-    def for_env(cls, env: Any) -> GameDiagnostics | None:
+    def for_env(cls, env: Any, actions_only: bool = False) -> GameDiagnostics | None:
         """The diagnostics of ``env``'s game when it is one (it has ``payoff`` and ``action_scale``), else ``None``."""
         seen = 0
         while env is not None and seen < 10:
             if hasattr(env, "payoff") and hasattr(env, "action_scale"):  # the game's envs, single and batched
-                return cls(env.payoff, env.action_scale)
+                return cls(env.payoff, env.action_scale, actions_only=actions_only)
             env = getattr(env, "venv", None) or getattr(env, "env", None) or getattr(env, "unwrapped_env", None)
             seen += 1
         return None
 
     def _on_step(self) -> bool:
-        row = self.measure()
-        for key in KEYS:
-            self.history[key].append(row[key])
+        row = self.greedy_actions() if self.actions_only else self.measure()
+        for key, value in row.items():
+            self.history[key].append(value)
         return True
 
     def evaluation_arrays(self) -> dict[str, np.ndarray]:
@@ -111,6 +118,14 @@ class GameDiagnostics(BaseCallback):
         (h0, h1), (c0, c1), (w0, w1) = self.payoff.heights, self.payoff.centres, self.payoff.widths
         local, global_ = h0 - (own - c0) ** 2 / w0, h1 - (own - c1) ** 2 / w1
         return np.repeat(np.where(global_ > local, c1, c0)[:, None], n_others, axis=1)
+
+    def greedy_actions(self) -> dict[str, np.ndarray]:
+        """``game_joint_action`` alone, read through the team's ``predict_normalized`` (any team)."""
+        team = self.model
+        obs = {name: np.zeros((1, *team.observation_spaces[name].shape), dtype=np.float32) for name in team.agent_names}
+        actions = team.predict_normalized(obs, deterministic=True)
+        joint = [float(np.asarray(actions[name]).reshape(-1)[0]) * self.scale for name in team.agent_names]
+        return {"game_joint_action": np.asarray(joint, dtype=np.float64)}
 
     def measure(self) -> dict[str, np.ndarray]:
         """One row of every key: an entry per agent."""

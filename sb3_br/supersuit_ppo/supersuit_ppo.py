@@ -84,6 +84,21 @@ def _time_limit_wrapper() -> type:
     return TimeLimitSB3VecEnvWrapper
 
 
+def _success_survives_reset(env: ParallelEnv) -> ParallelEnv:
+    """``env`` with ``success`` left out of its reset infos. SuperSuit's ``MarkovVectorEnv`` resets a finished
+    copy inside ``step`` and merges the reset's infos over the last step's (``{**step_info, **reset_info}``),
+    so a reset info's ``success: False`` would overwrite the flag of the episode that just ended, and no
+    exploration episode would ever count as a success. Training reads no info, so it is unchanged."""
+    from pettingzoo.utils.wrappers import BaseParallelWrapper
+
+    class SuccessSurvivesReset(BaseParallelWrapper):
+        def reset(self, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[Any, Any]:
+            observations, infos = self.env.reset(seed=seed, options=options)
+            return observations, {a: {k: v for k, v in info.items() if k != "success"} for a, info in infos.items()}
+
+    return SuccessSurvivesReset(env)
+
+
 def make_supersuit_vec_env(env: ParallelEnv | Callable[[], ParallelEnv], n_envs: int,
                            bootstrap_time_limits: bool = False) -> VecEnv:
     """The PettingZoo tutorial's SB3 vec env: ``n_envs`` copies of ``env``, one slot per agent and copy
@@ -96,7 +111,7 @@ def make_supersuit_vec_env(env: ParallelEnv | Callable[[], ParallelEnv], n_envs:
     """
     import supersuit as ss
 
-    env = _as_parallel_env(env)
+    env = _success_survives_reset(_as_parallel_env(env))
     agents = list(env.possible_agents)
     for kind, get, pad in (("observation", env.observation_space, ss.pad_observations_v0),
                            ("action", env.action_space, ss.pad_action_space_v0)):

@@ -272,8 +272,9 @@ class ExperimentManager:
             eval_callback = TeamEvalCallback(
                 eval_env,
                 # On the differential game: which part fails (data, critic, head, leader), at every evaluation.
-                # The game's stages read a critic and a replay buffer: the off-policy learners' (not PPO's).
-                callback_after_eval=None if self.cfg.algo in ON_POLICY else GameDiagnostics.for_env(eval_env),
+                # The game's stages read a critic and a replay buffer: the off-policy learners' (PPO's teams
+                # have neither, so only their greedy joint action is recorded).
+                callback_after_eval=GameDiagnostics.for_env(eval_env, actions_only=self.cfg.algo in ON_POLICY),
                 n_eval_episodes=self.schedule.n_eval_episodes,
                 eval_freq=max(self.schedule.eval_freq // n_envs, 1) if self.schedule.eval_freq > 0 else 0,
                 eval_every_episodes=self.schedule.eval_every_episodes,

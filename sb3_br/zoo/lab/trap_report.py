@@ -114,7 +114,9 @@ def trap_table(settings: Sequence[tuple[str, str, Any]], variants: Sequence[tupl
 
 
 def stage_counts(runs: Sequence[tuple[pathlib.Path, RunSummary]], payoff: Any) -> str:
-    """``a, b, c, d, e``: how many runs failed first at each of :data:`STAGES` (``?`` for a run without diagnostics)."""
+    """``a, b, c, d, e``: how many runs failed first at each of :data:`STAGES`, the runs without the
+    stages' diagnostics counted beside (an on-policy team's records hold its greedy actions only), or
+    ``—`` when no run has them."""
     counts = dict.fromkeys(STAGES, 0)
     missing = 0
     for path, summary in runs:
@@ -123,6 +125,8 @@ def stage_counts(runs: Sequence[tuple[pathlib.Path, RunSummary]], payoff: Any) -
             missing += 1
             continue
         counts[failure_stage(arrays, payoff)] += 1
+    if missing == len(runs):
+        return "— (no critic or buffer to read)"
     text = ", ".join(str(counts[s]) for s in STAGES)
     return text + (f" ({missing} without diagnostics)" if missing else "")
 
