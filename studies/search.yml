@@ -13,6 +13,9 @@ report: table
 seeds: [0, 1, 2, 3, 4, 5, 6, 7]
 budget: 1.0
 reference: itd3
+# The benchmark's records of identical runs from this machine's numerics (ITD3 and br-TD3-d on three settings) are
+# adopted instead of trained again.
+reuse: [../docs/results/benchmark]
 eval_episodes: 50
 eval_worlds: 50
 final_eval_episodes: 200
