@@ -17,6 +17,7 @@ from sb3_br.common.evaluation import RandomTeam, evaluate_team, evaluate_team_sp
 from sb3_br.zoo.lab.paired import (
     MIN_RANK_SEEDS,
     NO_DIFFERENCE,
+    SUMMARY_METRICS,
     TOO_FEW,
     across_settings,
     across_settings_section,
@@ -184,6 +185,18 @@ def test_a_world_no_run_solves_states_its_detectable_difference_in_the_return() 
     assert "differences in final return smaller than about" in text
     assert math.isnan(detectable_difference([0.0] * 6)) and math.isnan(detectable_difference([0.2] * 6))
 
+
+def test_the_trap_studys_basin_metric_gives_way_to_the_return_where_no_run_succeeds() -> None:
+    """The trap study's first metric, the seeds in the global basin, is a success count too: where no run
+    succeeded it separates nothing, and the detectable difference is the final return's."""
+    from sb3_br.zoo.lab.trap_report import in_basin
+
+    rng = np.random.default_rng(5)
+    runs = [_summary(label, s, 0.0, ret=-10.0 + float(rng.normal())) for label in ("ref", "other") for s in range(6)]
+    metrics = {"global basin": (in_basin, 2), **SUMMARY_METRICS}
+    text = paired_section(runs, "ref", ["ref", "other"], ["s"], metrics=metrics, reps=REPS)
+    assert "the detectable difference is stated in final return" in text
+    assert "differences in final return smaller than about" in text
 
 def test_a_variant_paired_with_its_own_reference_gets_its_own_section() -> None:
     """An anchored br-SAC-d is compared with br-SAC-d, not with the study's br-TD3-d reference."""

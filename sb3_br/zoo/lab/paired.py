@@ -241,12 +241,12 @@ def _paired_settings(runs: Sequence[RunSummary], pairs: Sequence[tuple[str, str]
         if not any(s.label in references for s in mine):
             lines += [f"No recorded run of {', '.join(titles.get(r, r) for r in references)} in {setting} yet.", ""]
             continue
-        names = [m for m in metrics if not (setting in no_success and "success" in m)]
+        names = [m for m in metrics if not (setting in no_success and _reads_success(m))]
         # Where no run succeeded in its final evaluation, success cannot separate anything: the
         # detectable difference is stated in the first other metric (the return), as for a world
         # without a success flag.
         none_succeeded = "final success" in names and not any(s.success_rate for s in mine)
-        headline = next(m for m in names if not (none_succeeded and "success" in m))
+        headline = next(m for m in names if not (none_succeeded and _reads_success(m)))
         lines += ["| variant | " + " | ".join(names) + " | detectable |", "|---|" + "---|" * (len(names) + 1)]
         detectables = []
         for variant, reference in pairs:
@@ -270,6 +270,13 @@ def _paired_settings(runs: Sequence[RunSummary], pairs: Sequence[tuple[str, str]
                           "(the median detectable difference of the rows) go undetected with these seeds."]
         lines.append("")
     return lines, unpaired
+
+
+def _reads_success(metric: str) -> bool:
+    """Whether the metric named ``metric`` is computed from the success flags (final and AUC success, and
+    the trap study's seeds in the global basin, a share of successful final episodes): one that cannot
+    separate runs where none succeeded."""
+    return "success" in metric or "global basin" in metric
 
 
 def _is_unpaired(diffs: Mapping[str, tuple[PairedDifference | None, int]]) -> bool:
